@@ -11,7 +11,14 @@ chains them. The choices, with the evidence behind each, are in the README:
   snapshots kept during the same run;
 * Table 1: one more pair of runs (seed 0, the three output networks) of SCG and of gradient
   descent for ``table1_iterations`` (default 15000), the cost (Eq. 15, summed over the three
-  networks) read at iterations 1, 500, 5000 and 15000.
+  networks) read at iterations 1, 500, 5000 and 15000;
+* preprocessing: the coefficients come through the paper's chain (``chain="paper"``); the same
+  records through the other chain (``"matched"``: every signal smoothed alike, see
+  :func:`aeroderiv_jax.flight.coefficients_from_raw`) are fitted beside it with fewer seeds
+  (``compare_seeds``), so the report shows what the choice of preprocessing moves;
+* on the twin, the scatter that the sensor noise alone causes: the EEM on ``noise_draws`` more
+  noise draws of the same flight (:func:`twin_noise_floor`), against which each PDM error is
+  read.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._errors import AeroderivError
 from ._keys import lateral_keys
 from .derivs import (
     constants,
@@ -41,9 +49,23 @@ from .flight import FlightData
 from .nn import fit_scaling, predict_batch, scale, seed_slice
 from .paper import TABLE2_DELTA, TABLE2_EEM, TABLE2_PDM
 
-__all__ = ["ReproduceConfig", "Reproduction", "run_reproduction", "acceptance", "TABLE1_CHECKPOINTS"]
+__all__ = ["ReproduceConfig", "Reproduction", "run_reproduction", "acceptance", "TABLE1_CHECKPOINTS",
+           "simulated_twin", "twin_noise_floor", "other_chain"]
+
+CHAINS = ("paper", "matched")
+
+
+def other_chain(chain: str) -> str:
+    """The preprocessing chain that is not ``chain``."""
+    return CHAINS[1 - CHAINS.index(chain)]
 
 TABLE1_CHECKPOINTS = (1, 500, 5000, 15000)
+
+#: The twin's noise-aware check: an error counts as noise when it is within this many standard
+#: deviations of the draw-to-draw scatter. Three, not two: 13 derivatives are checked at once,
+#: and an unbiased estimator with Gaussian scatter passes all 13 at 2 sigma only about half the
+#: time (0.954^13 = 0.54), at 3 sigma 96.5% of the time (0.9973^13).
+NOISE_SIGMAS = 3.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +78,9 @@ class ReproduceConfig:
     gd_momentum: float = 0.9
     keep_every: int = 25
     joint: bool = True
+    chain: str = "paper"
+    compare_seeds: int = 2
+    noise_draws: int = 16
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -138,9 +163,16 @@ def run_reproduction(
     *,
     truth: dict | None = None,
     exact_flight: FlightData | None = None,
+    other_flight: FlightData | None = None,
+    noise_floor: dict | None = None,
     log: Callable[[str], None] = print,
 ) -> Reproduction:
-    """Train, derive and compare on ``flight`` (CG channels beta, pstar, rstar, da, dr, CY, Cl, Cn)."""
+    """Train, derive and compare on ``flight`` (CG channels beta, pstar, rstar, da, dr, CY, Cl, Cn).
+
+    ``other_flight``: the same records through the other preprocessing chain (fitted with
+    ``config.compare_seeds`` seeds; tables ``PDM_<chain>_chain`` and ``EEM_<chain>_chain``);
+    ``noise_floor``: :func:`twin_noise_floor` of the twin (kept as ``table2["noise_floor"]``).
+    """
     t_start = time.perf_counter()
     timings = {}
     fit_cfg = FitConfig(
@@ -198,6 +230,19 @@ def run_reproduction(
         efit = fit_flight(exact_flight, dataclasses.replace(fit_cfg, seeds=n_exact, keep_every=None))
         table2["PDM_exact_channels"] = method_tables(efit.model, efit.X, efit.Y, methods=("PDM",))["PDM"]
         timings["exact_channels_seconds"] = time.perf_counter() - t0
+
+    # --- the same records through the other preprocessing chain
+    if other_flight is not None and config.compare_seeds > 0:
+        alt = other_chain(config.chain)
+        n_alt = min(config.compare_seeds, config.seeds)
+        log(f"SCG: {n_alt} seeds on the same records through the {alt!r} preprocessing chain")
+        t0 = time.perf_counter()
+        afit = fit_flight(other_flight, dataclasses.replace(fit_cfg, seeds=n_alt, keep_every=None))
+        table2[f"PDM_{alt}_chain"] = method_tables(afit.model, afit.X, afit.Y, methods=("PDM",))["PDM"]
+        table2[f"EEM_{alt}_chain"] = eem_table(eem(other_flight, outputs, inputs))["EEM"]
+        timings[f"{alt}_chain_seconds"] = time.perf_counter() - t0
+    if noise_floor:
+        table2["noise_floor"] = noise_floor
 
     # --- joint network
     joint = None
@@ -268,7 +313,10 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
 
     Real data: PDM and delta AVG within 0.5% of the paper's PDM column for |value| >= 0.04, PDM
     RSTD within 0.1 point, every seed too; SCG below GD at every Table 1 checkpoint. Twin: PDM
-    within 1% of the truth for |value| >= 0.04.
+    within 1% of the truth for |value| >= 0.04 (the issue's check, on each chain and on the exact
+    channels) and, where the noise floor was measured, within the wider of 1% and
+    :data:`NOISE_SIGMAS` standard deviations of the draw-to-draw scatter that the sensor noise
+    alone causes (the EEM over other noise draws: :func:`twin_noise_floor`).
     """
     checks = []
 
@@ -294,7 +342,13 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
             v = t2["EEM"][k]["avg"]
             add(f"EEM {k} sign as printed", np.sign(v) == np.sign(ref["avg"]), f"{v:.4f} vs {ref['avg']:.4f}")
     elif rep.truth:
-        for meth, label in (("PDM", "raw-sensor path"), ("PDM_exact_channels", "exact CG channels")):
+        chain = rep.config.chain
+        alt = other_chain(chain)
+        rows = [("PDM", f"raw-sensor path, {chain} chain", chain),
+                (f"PDM_{alt}_chain", f"raw-sensor path, {alt} chain", alt),
+                ("PDM_exact_channels", "exact CG channels", None)]
+        floor = t2.get("noise_floor")
+        for meth, label, c in rows:
             if meth not in t2:
                 continue
             for k, tv in rep.truth.items():
@@ -304,6 +358,12 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
                 rel = 100 * (v / tv - 1)
                 add(f"PDM ({label}) {k} within 1% of truth", abs(rel) <= 1.0,
                     f"{v:.4f} vs {tv:.4f} ({rel:+.2f}%)")
+                if floor and c is not None and k in floor.get(c, {}):
+                    sd = floor[c][k]["std_pct"]
+                    tol = max(1.0, NOISE_SIGMAS * sd)
+                    add(f"PDM ({label}) {k} within 1% of truth or {NOISE_SIGMAS:g} sigma of the noise scatter",
+                        abs(rel) <= tol, f"{rel:+.2f}% = {rel / sd:+.1f} sigma (sigma {sd:.2f}% over "
+                        f"{floor['draws']} noise draws)")
     if rep.table1:
         for c in TABLE1_CHECKPOINTS:
             g, s = rep.table1["GD"].get(str(c)), rep.table1["SCG"].get(str(c))
@@ -378,10 +438,13 @@ def write_reproduction(rep: Reproduction, out_dir, *, real: bool, provenance: di
         j("table1.json", {"GD": rep.table1["GD"], "SCG": rep.table1["SCG"]})
         m("table1.md", _table1_markdown(rep.table1))
         f("table1_cost.png", fig_cost_history(rep.table1_histories))
-    t2 = {k: v for k, v in rep.table2.items() if k in ("PDM", "delta", "EEM", "truth", "PDM_exact_channels")}
+    t2 = {k: v for k, v in rep.table2.items() if k in ("PDM", "delta", "EEM", "truth", "PDM_exact_channels")
+          or k.endswith("_chain")}
     j("table2.json", t2)
+    if "noise_floor" in rep.table2:
+        j("noise_floor.json", rep.table2["noise_floor"])
     paper = None if not real else PAPER
-    md = table2_markdown(t2, paper=paper)
+    md = table2_markdown({k: v for k, v in t2.items() if k in ("PDM", "delta", "EEM", "truth")}, paper=paper)
     lref = aircraft.lateral_ref_length if aircraft is not None else None
     head = [
         "# Table 2: lateral-directional derivatives (AVG, RSTD %)",
@@ -427,6 +490,75 @@ def write_reproduction(rep: Reproduction, out_dir, *, real: bool, provenance: di
     return summary
 
 
+def _lateral_big(table: dict, truth: dict | None = None) -> list[str]:
+    """The lateral keys of ``table`` with |value| >= 0.04 (the truth's value when given)."""
+    if truth:
+        return [k for k in lateral_keys() if k in table and k in truth and abs(truth[k]) >= 0.04]
+    return [k for k in lateral_keys() if k in table and abs(table[k]["avg"]) >= 0.04]
+
+
+def _chains_markdown(rep: Reproduction) -> list[str]:
+    """The derivatives through the two preprocessing chains, side by side."""
+    chain, alt = rep.config.chain, other_chain(rep.config.chain)
+    t2 = rep.table2
+    if f"PDM_{alt}_chain" not in t2:
+        return []
+    n_alt = min(rep.config.compare_seeds, rep.config.seeds)
+    lines = [
+        "## Preprocessing chain",
+        "",
+        f"The same records through the {alt!r} chain ({n_alt} seeds). The paper's chain pairs angular "
+        "accelerations from smoothed rates with unsmoothed rates and controls; the matched chain smooths "
+        "every signal alike (see `coefficients_from_raw`).",
+        "",
+        f"| key | PDM {chain} | PDM {alt} | change % | EEM {chain} | EEM {alt} | change % |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for k in _lateral_big(t2["PDM"]):
+        a, b = t2["PDM"][k]["avg"], t2[f"PDM_{alt}_chain"][k]["avg"]
+        ea, eb = t2["EEM"][k]["avg"], t2[f"EEM_{alt}_chain"][k]["avg"]
+        lines.append(f"| {k} | {a:.4f} | {b:.4f} | {100 * (b / a - 1):+.2f} | {ea:.4f} | {eb:.4f} | "
+                     f"{100 * (eb / ea - 1):+.2f} |")
+    return lines + [""]
+
+
+def _truth_markdown(rep: Reproduction) -> list[str]:
+    """Twin: every estimate's error against the truth, beside the scatter the noise causes."""
+    chain, alt = rep.config.chain, other_chain(rep.config.chain)
+    t2, truth = rep.table2, rep.truth
+    cols = [("PDM", f"PDM {chain}"), (f"PDM_{alt}_chain", f"PDM {alt}"), ("EEM", f"EEM {chain}"),
+            (f"EEM_{alt}_chain", f"EEM {alt}"), ("PDM_exact_channels", "PDM exact channels")]
+    cols = [(m, lab) for m, lab in cols if m in t2]
+    floor = t2.get("noise_floor")
+    head = "| key | truth | " + " | ".join(f"{lab} error %" for _, lab in cols)
+    if floor:
+        head += f" | noise sigma % | PDM {chain} / sigma | PDM {alt} / sigma"
+    lines = [
+        "## Against the truth",
+        "",
+        "Error of each estimate against the twin's truth, %. The noise sigma is the draw-to-draw "
+        f"standard deviation of the EEM error over {floor['draws']} other draws of the same sensor noise "
+        f"(`twin_noise_floor`, {chain} chain; the {alt} chain's differs by a few hundredths): the scatter "
+        "that no estimator fitted to one flight escapes. An error of a few sigma is noise; a larger "
+        "one is bias (of the chain or of the method)."
+        if floor else "Error of each estimate against the twin's truth, %.",
+        "",
+        head + " |",
+        "|---|---:|" + "---:|" * (len(cols) + (3 if floor else 0)),
+    ]
+    for k in _lateral_big(t2["PDM"], truth):
+        err = {m: 100 * (t2[m][k]["avg"] / truth[k] - 1) for m, _ in cols}
+        cells = [f"{err[m]:+.2f}" for m, _ in cols]
+        if floor and k in floor[chain]:
+            sd = {c: floor[c][k]["std_pct"] for c in (chain, alt)}
+            cells += [f"{sd[chain]:.2f}", f"{err['PDM'] / sd[chain]:+.1f}",
+                      f"{err[f'PDM_{alt}_chain'] / sd[alt]:+.1f}" if f"PDM_{alt}_chain" in err else "-"]
+        elif floor:
+            cells += ["-", "-", "-"]
+        lines.append(f"| {k} | {truth[k]:.4f} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def _report_markdown(rep: Reproduction, acc: dict, table2_md: str, real: bool) -> str:
     lines = [
         "# Reproduction of 'Neural Partial Differential Method' (DOI 10.2514/1.46053)",
@@ -440,6 +572,9 @@ def _report_markdown(rep: Reproduction, acc: dict, table2_md: str, real: bool) -
         table2_md,
         "",
     ]
+    lines += _chains_markdown(rep)
+    if rep.truth:
+        lines += _truth_markdown(rep)
     if rep.table1:
         lines += [_table1_markdown(rep.table1).replace("# Table 1", "## Table 1"), ""]
     if rep.joint is not None:
@@ -463,25 +598,73 @@ def _report_markdown(rep: Reproduction, acc: dict, table2_md: str, real: bool) -
     return "\n".join(lines) + "\n"
 
 
-def simulated_twin(seed: int = 0, *, with_exact: bool = False):
+def simulated_twin(seed: int = 0, *, with_exact: bool = False, chain: str = "paper"):
     """The embedded default: the ATTAS twin flown through the paper's 85 s of manoeuvres.
 
     The simulator writes raw sensor signals (noseboom flow angles and airspeed, accelerometer,
     biased noisy rates); they go through the same coefficient chain as the real records (bias
     removal with the simulated biases, noseboom and accelerometer transfer, smoothing,
-    differentiation, thrust removal). Returns the processed flight and the known truth, and
-    with ``with_exact`` also the simulator's exact CG channels (regressors from the true states,
-    coefficients without preprocessing) as a third item.
+    differentiation, thrust removal; ``chain`` as in :func:`coefficients_from_raw`). Returns the
+    processed flight and the known truth, and with ``with_exact`` also the simulator's exact CG
+    channels (regressors from the true states, coefficients without preprocessing) as a third
+    item.
     """
+    tw = twin_flights(seed, chain=chain)
+    if not with_exact:
+        return tw["flight"], tw["truth"]
+    return tw["flight"], tw["truth"], tw["exact"]
+
+
+def twin_flights(seed: int = 0, *, chain: str = "paper") -> dict:
+    """One simulated twin flight in every form the reproduction uses: ``raw`` (the simulator's
+    sensor signals), ``flight`` (through ``chain``), ``other`` (through the other chain),
+    ``exact`` (the exact CG channels) and ``truth`` (the derivative dict)."""
     from .aircraft import ATTAS
     from .flight import coefficients_from_raw
     from .sim import simulate_flight
 
     raw = simulate_flight(ATTAS, seed=seed, name="ATTAS twin (simulated)")
-    flight = coefficients_from_raw(raw, ATTAS)
-    flight.name = raw.name
-    if not with_exact:
-        return flight, dict(raw.meta["truth"])
+    out = {"raw": raw, "truth": dict(raw.meta["truth"])}
+    for key, c in (("flight", chain), ("other", other_chain(chain))):
+        out[key] = coefficients_from_raw(raw, ATTAS, chain=c)
+        out[key].name = raw.name + ("" if c == "paper" else f", {c} chain")
     exact = raw.with_channels(**{k: raw[f"{k}_true"] for k in ("da", "dr") if f"{k}_true" in raw})
     exact.name = raw.name + ", exact CG channels"
-    return flight, dict(raw.meta["truth"]), exact
+    out["exact"] = exact
+    return out
+
+
+def twin_noise_floor(draws: int = 16, *, first_seed: int = 1, log: Callable[[str], None] | None = None) -> dict:
+    """The scatter that the twin's sensor noise alone causes in the estimates.
+
+    Flies the twin with noise seeds ``first_seed`` .. ``first_seed + draws - 1`` (other draws of
+    the same noise levels), runs both preprocessing chains and the EEM (linear least squares, the
+    twin's aerodynamics being linear) on each, and returns per chain and derivative (|truth| >=
+    0.04) the mean and standard deviation over the draws of the error against the truth, in %.
+    The benchmark ``python -m benchmarks.twin_noise`` does the same with the PDM as well.
+    """
+    from .aircraft import ATTAS
+    from .flight import coefficients_from_raw
+    from .sim import simulate_flight
+
+    if draws < 2:
+        raise AeroderivError(f"twin_noise_floor: need at least 2 noise draws, got {draws}")
+    t0 = time.perf_counter()
+    errs = {c: [] for c in CHAINS}
+    keys = None
+    for s in range(first_seed, first_seed + draws):
+        raw = simulate_flight(ATTAS, seed=s)
+        truth = raw.meta["truth"]
+        keys = keys or [k for k in lateral_keys() if k in truth and abs(truth[k]) >= 0.04]
+        for c in CHAINS:
+            t = eem_table(eem(coefficients_from_raw(raw, ATTAS, chain=c)))["EEM"]
+            errs[c].append([100.0 * (t[k]["avg"] / truth[k] - 1.0) for k in keys])
+        if log:
+            log(f"  noise draw {s - first_seed + 1}/{draws}")
+    out = {"draws": draws, "noise_seeds": list(range(first_seed, first_seed + draws)), "method": "EEM",
+           "seconds": time.perf_counter() - t0}
+    for c in CHAINS:
+        e = np.asarray(errs[c])
+        out[c] = {k: {"mean_pct": float(e[:, i].mean()), "std_pct": float(e[:, i].std(ddof=1))}
+                  for i, k in enumerate(keys)}
+    return out

@@ -173,3 +173,50 @@ def test_real_records_are_read_in_si(attas_path):
     np.testing.assert_array_equal(raw["thrust_r"][sl], m[:, 37])
     assert raw.meta["flow_at"] == "noseboom" and raw.meta["biases"] == ATTAS_BIASES
     assert [s["rows"] for s in raw.meta["sources"]] == [626, 751, 751]
+
+
+def test_matched_chain_on_the_linear_truth():
+    """Every signal of the linear-in-time truth is smoothed alike. The smoother keeps lines, so
+    the rates and their derivatives come out exact; the noseboom signals are smooth but not
+    lines (trig of lines plus omega x r), and the 5-point end smoother keeps only lines, which
+    leaves a curvature error (sum_j w_j j^2 / 2) x'' dt^2 below 1e-6 of each flow signal's range."""
+    raw, truth = _truth()
+    out = coefficients_from_raw(raw, ATTAS, chain="matched")
+    assert out.meta["preprocessing"]["chain"] == "matched"
+    assert coefficients_from_raw(raw, ATTAS).meta["preprocessing"]["chain"] == "paper"
+    for name in ("p", "q", "r", "pdot"):
+        np.testing.assert_allclose(out[name], truth[name], rtol=0, atol=_tol(truth, name))
+    for name in ("V", "alpha", "beta", "pstar", "rstar"):
+        np.testing.assert_allclose(out[name], truth[name], rtol=0, atol=1e-6 * np.abs(truth[name]).max())
+    # the controls are smoothed (the paper's chain passes them through)
+    from aeroderiv_jax.flight import smooth
+
+    np.testing.assert_allclose(out["dr"], smooth(raw["dr"], raw.segments), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(coefficients_from_raw(raw, ATTAS)["dr"], raw["dr"])
+    with pytest.raises(AeroderivError, match="chain must be 'paper' or 'matched'"):
+        coefficients_from_raw(raw, ATTAS, chain="smoothed")
+
+
+@pytest.fixture(scope="module")
+def clean_twin():
+    from aeroderiv_jax.sim import simulate_flight
+
+    return simulate_flight(ATTAS, seed=0, noise=None)
+
+
+def test_matched_chain_removes_the_bias_of_the_papers_chain(clean_twin):
+    """The noise-free ATTAS twin (a linear truth) through both chains, then the equation-error
+    fit: the paper's chain (smoothed angular accelerations against unsmoothed rates and
+    controls) misses Cl_p and Cl_da by more than 1%; the matched chain gives every derivative
+    of |value| >= 0.04 within 0.3% of the truth."""
+    from aeroderiv_jax.eem import eem, eem_table
+
+    truth = clean_twin.meta["truth"]
+    keys = [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
+    assert len(keys) == 13
+    err = {}
+    for chain in ("paper", "matched"):
+        t = eem_table(eem(coefficients_from_raw(clean_twin, ATTAS, chain=chain)))["EEM"]
+        err[chain] = {k: 100 * (t[k]["avg"] / truth[k] - 1) for k in keys}
+    assert err["paper"]["Cl_p"] < -1.0 and err["paper"]["Cl_da"] < -1.0
+    assert max(abs(v) for v in err["matched"].values()) < 0.3, err["matched"]

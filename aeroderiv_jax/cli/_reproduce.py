@@ -28,6 +28,14 @@ def register(sub):
                    help="length of the GD and SCG runs of Table 1 (default 15000; 0 skips Table 1)")
     p.add_argument("--no-joint", action="store_true", help="skip the joint 5-13-3 network")
     p.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated twin")
+    p.add_argument("--chain", choices=("paper", "matched"), default="paper",
+                   help="coefficient preprocessing: the paper's (default) or 'matched' (every signal "
+                   "smoothed alike); the other one is fitted beside it with --compare-seeds seeds")
+    p.add_argument("--compare-seeds", type=int, default=2,
+                   help="seeds for the other preprocessing chain (default 2; 0 skips it)")
+    p.add_argument("--noise-draws", type=int, default=16,
+                   help="twin only: other noise draws whose EEM scatter is the noise floor the "
+                   "errors are read against (default 16; 0 skips it)")
     p.add_argument("-o", "--output", metavar="OUT", help=f"output directory (default ./{DEFAULT_OUT}, "
                    "or a fresh numbered one beside it if that is taken)")
     p.add_argument("--force", action="store_true", help="write into an existing, non-empty OUT")
@@ -48,13 +56,24 @@ def run(args) -> int:
     from .._errors import AeroderivError
     from .._io import prepare_output_dir, provenance
     from ..aircraft import ATTAS
-    from ..reproduce import ReproduceConfig, run_reproduction, simulated_twin, write_reproduction
+    from ..reproduce import (
+        ReproduceConfig,
+        other_chain,
+        run_reproduction,
+        twin_flights,
+        twin_noise_floor,
+        write_reproduction,
+    )
 
     for name in ("seeds", "iterations"):
         if getattr(args, name) < 1:
             raise AeroderivError(f"--{name} {getattr(args, name)}: must be at least 1")
     if args.table1_iterations < 0:
         raise AeroderivError(f"--table1-iterations {args.table1_iterations}: must be >= 0")
+    if args.compare_seeds < 0:
+        raise AeroderivError(f"--compare-seeds {args.compare_seeds}: must be >= 0")
+    if args.noise_draws < 0 or args.noise_draws == 1:
+        raise AeroderivError(f"--noise-draws {args.noise_draws}: must be 0 (skip) or at least 2")
     out = Path(args.output) if args.output else _fresh_default()
     out = prepare_output_dir(out, force=args.force)
     t0 = time.perf_counter()
@@ -65,17 +84,26 @@ def run(args) -> int:
 
         d = attas_dir(args.attas)
         inputs = [d / f for f in PAPER_FILES]
-        print(f"reading the ATTAS records in {d}")
-        flight, truth, real, exact = load_paper_flight(d), None, True, None
+        print(f"reading the ATTAS records in {d} ({args.chain} preprocessing chain)")
+        flight, truth, real, exact, floor = load_paper_flight(d, chain=args.chain), None, True, None, None
+        other = load_paper_flight(d, chain=other_chain(args.chain)) if args.compare_seeds else None
     else:
-        print(f"simulating the ATTAS twin (seed {args.sim_seed}) through the raw-sensor path")
-        flight, truth, exact = simulated_twin(args.sim_seed, with_exact=True)
-        real = False
+        print(f"simulating the ATTAS twin (seed {args.sim_seed}) through the raw-sensor path "
+              f"({args.chain} preprocessing chain)")
+        tw = twin_flights(args.sim_seed, chain=args.chain)
+        flight, truth, exact, other = tw["flight"], tw["truth"], tw["exact"], tw["other"]
+        other = other if args.compare_seeds else None
+        real, floor = False, None
+        if args.noise_draws:
+            print(f"noise floor: the EEM on {args.noise_draws} other noise draws of the twin")
+            floor = twin_noise_floor(args.noise_draws, first_seed=args.sim_seed + 1)
     config = ReproduceConfig(
         seeds=args.seeds, seed=args.seed, iterations=args.iterations,
-        table1_iterations=args.table1_iterations, joint=not args.no_joint,
+        table1_iterations=args.table1_iterations, joint=not args.no_joint, chain=args.chain,
+        compare_seeds=args.compare_seeds, noise_draws=0 if real else args.noise_draws,
     )
-    rep = run_reproduction(flight, config, truth=truth, exact_flight=exact)
+    rep = run_reproduction(flight, config, truth=truth, exact_flight=exact, other_flight=other,
+                           noise_floor=floor)
     prov = provenance(config=config.to_dict() | {"attas": args.attas, "sim_seed": args.sim_seed},
                       inputs=inputs, seeds=list(range(args.seeds)))
     summary = write_reproduction(rep, out, real=real, provenance=prov, aircraft=ATTAS)

@@ -34,6 +34,17 @@ The chain (:func:`coefficients_from_raw`):
    CD = -CX cos(alpha) - CZ sin(alpha), Cl, Cm, Cn as above, qbar = rho V^2 / 2.
 
 Smoothing and differentiation restart at every segment boundary (:mod:`._filters`).
+
+``chain="matched"`` (not the paper's) smooths every measured signal with the same smoother before
+step 2 - rates, accelerations, noseboom flow, controls, thrust, attitudes, density - and then
+uses only smoothed signals: the angular accelerations are the derivatives of the smoothed rates
+as before, but now the rates, p*, r*, the controls and the accelerations that enter the
+coefficients are smoothed too, and the flow variables are not smoothed a second time. Smoothing
+is linear, so a coefficient that is a linear combination of the regressors stays the same
+combination of the smoothed regressors: the paper's chain pairs smoothed angular accelerations
+with unsmoothed rates and controls, which biases the equation-error fit wherever the inputs
+change quickly (on the ATTAS twin, noise-free: Cl_p -1.7%, Cl_da -1.7%, CY_p +1.5%; matched:
+within 0.23%; ``tests/test_coefficients.py`` checks it).
 """
 
 from __future__ import annotations
@@ -97,11 +108,12 @@ def _channel(raw: FlightData, name: str) -> np.ndarray:
     return x
 
 
-def _thrust(raw: FlightData):
+def _thrust(raw: FlightData, get=None):
+    get = get or (lambda c: _channel(raw, c))
     if "thrust_l" in raw and "thrust_r" in raw:
-        return _channel(raw, "thrust_l"), _channel(raw, "thrust_r")
+        return get("thrust_l"), get("thrust_r")
     if "thrust" in raw:  # total thrust on the centre line: split evenly, no yawing moment
-        half = 0.5 * _channel(raw, "thrust")
+        half = 0.5 * get("thrust")
         return half, half
     raise AeroderivError(f"{raw.name}: no thrust channels (thrust_l and thrust_r, or thrust)")
 
@@ -115,6 +127,7 @@ def coefficients_from_raw(
     flow_at: str = _AUTO,
     savgol_window: int = 15,
     savgol_order: int = 3,
+    chain: str = "paper",
 ) -> FlightData:
     """Coefficients and CG flow variables from raw sensor channels (module docstring, Sec. III).
 
@@ -125,7 +138,9 @@ def coefficients_from_raw(
     :data:`ATTAS_BIASES`. ``flow_at``: "noseboom" (carry alpha_nb, beta_nb, V_nb to the CG) or
     "cg" (they are at the CG already; alpha, beta, V are used when present); "auto":
     ``raw.meta["flow_at"]``, default "noseboom". ``smoother``: "spencer" (the paper's) or
-    "savgol" (``savgol_window``, ``savgol_order``) for smoothing and differentiation.
+    "savgol" (``savgol_window``, ``savgol_order``) for smoothing and differentiation. ``chain``:
+    "paper" (steps 1-6 above, the preprocessing behind Table 2) or "matched" (every signal
+    smoothed alike; module docstring).
 
     Returns a FlightData on the same time and segments with t, alpha, beta, V, p, q, r, phi,
     theta, (psi), da, de, dr, rho, qbar, pstar, qstar, rstar, ax, ay, az, pdot, qdot, rdot, CX,
@@ -146,6 +161,8 @@ def coefficients_from_raw(
         raise AeroderivError(f"coefficients_from_raw: flow_at must be 'noseboom' or 'cg', got {flow_at!r}")
     if smoother not in ("spencer", "savgol"):
         raise AeroderivError(f"coefficients_from_raw: smoother must be 'spencer' or 'savgol', got {smoother!r}")
+    if chain not in ("paper", "matched"):
+        raise AeroderivError(f"coefficients_from_raw: chain must be 'paper' or 'matched', got {chain!r}")
     kw = {"window": savgol_window, "order": savgol_order} if smoother == "savgol" else {}
     segs = raw.segments
     t = raw.t
@@ -153,32 +170,34 @@ def coefficients_from_raw(
         raise AeroderivError(f"{raw.name}: time is not finite")
     sm = lambda x: smooth(x, segs, method=smoother, **kw)  # noqa: E731
     dd = lambda x: derivative(x, t, segs, method=smoother, **kw)  # noqa: E731
+    matched = chain == "matched"
+    # the matched chain smooths each measured signal once, here; the paper's chain reads them raw
+    get = (lambda c: sm(_channel(raw, c))) if matched else (lambda c: _channel(raw, c))  # noqa: E731
 
     # 1. biases
-    p, q, r = (_channel(raw, c) - biases.get(c, 0.0) for c in ("p", "q", "r"))
-    acc = np.stack([_channel(raw, c) - biases.get(c, 0.0) for c in ("ax_acc", "ay_acc", "az_acc")], -1)
+    p, q, r = (get(c) - biases.get(c, 0.0) for c in ("p", "q", "r"))
+    acc = np.stack([get(c) - biases.get(c, 0.0) for c in ("ax_acc", "ay_acc", "az_acc")], -1)
     omega = np.stack([p, q, r], axis=-1)
 
     # 2. flow variables at the CG, then smoothed
     if flow_at == "noseboom":
-        V, alpha, beta = flow_to_cg(
-            _channel(raw, "V_nb"), _channel(raw, "alpha_nb"), _channel(raw, "beta_nb"), omega, aircraft.noseboom
-        )
+        V, alpha, beta = flow_to_cg(get("V_nb"), get("alpha_nb"), get("beta_nb"), omega, aircraft.noseboom)
     else:
-        pick = lambda cg, nb: _channel(raw, cg if cg in raw else nb)  # noqa: E731
+        pick = lambda cg, nb: get(cg if cg in raw else nb)  # noqa: E731
         V, alpha, beta = pick("V", "V_nb"), pick("alpha", "alpha_nb"), pick("beta", "beta_nb")
     if np.any(V <= 0):
         raise AeroderivError(f"{raw.name}: airspeed not positive at sample {int(np.argmax(V <= 0))}")
-    V, alpha, beta = sm(V), sm(alpha), sm(beta)
+    if not matched:
+        V, alpha, beta = sm(V), sm(alpha), sm(beta)
 
-    # 3. angular accelerations from the smoothed rates
-    omega_dot = np.stack([dd(sm(x)) for x in (p, q, r)], axis=-1)
+    # 3. angular accelerations from the smoothed rates (smoothed already in the matched chain)
+    omega_dot = np.stack([dd(x if matched else sm(x)) for x in (p, q, r)], axis=-1)
 
     # 4. accelerations at the CG
     a_cg = accel_to_cg(acc, omega, omega_dot, aircraft.accelerometer)
 
     # 5. forces and moments
-    tl, tr = _thrust(raw)
+    tl, tr = _thrust(raw, get)
     F = aircraft.mass * a_cg
     F[:, 0] -= tl + tr
     M = rigid_body_moments(omega, omega_dot, aircraft)
@@ -187,7 +206,7 @@ def coefficients_from_raw(
     M = M - cross(np.broadcast_to(np.asarray(aircraft.aero_ref_point, float), F.shape), F)
 
     # 6. coefficients
-    rho = _channel(raw, "rho")
+    rho = get("rho")
     qbar = 0.5 * rho * V**2
     qS = qbar * aircraft.S
     CX, CY, CZ = (F[:, i] / qS for i in range(3))
@@ -197,9 +216,9 @@ def coefficients_from_raw(
     CL = -CZ * ca + CX * sa
     CD = -CX * ca - CZ * sa
     if "da" in raw:
-        da = _channel(raw, "da")
+        da = get("da")
     else:
-        da = 0.5 * (_channel(raw, "da_r") - _channel(raw, "da_l"))
+        da = 0.5 * (get("da_r") - get("da_l"))
 
     ch = {
         "alpha": alpha,
@@ -208,15 +227,15 @@ def coefficients_from_raw(
         "p": p,
         "q": q,
         "r": r,
-        "phi": _channel(raw, "phi"),
-        "theta": _channel(raw, "theta"),
+        "phi": get("phi"),
+        "theta": get("theta"),
     }
     if "psi" in raw:
-        ch["psi"] = _channel(raw, "psi")
+        ch["psi"] = get("psi")
     ch.update(
         da=da,
-        de=_channel(raw, "de"),
-        dr=_channel(raw, "dr"),
+        de=get("de"),
+        dr=get("dr"),
         rho=rho,
         qbar=qbar,
         pstar=p * aircraft.span / (2 * V),
@@ -243,6 +262,7 @@ def coefficients_from_raw(
         "rate_ref_length": aircraft.span,
         "segments": list(segs),
         "preprocessing": {
+            "chain": chain,
             "smoother": smoother,
             **({"savgol_window": savgol_window, "savgol_order": savgol_order} if smoother == "savgol" else {}),
             "biases": biases,

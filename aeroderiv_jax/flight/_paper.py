@@ -11,11 +11,13 @@ from ._record import FlightData
 __all__ = ["load_paper_flight"]
 
 
-def load_paper_flight(attas_path=None, *, aircraft: Aircraft = ATTAS, smoother: str = "spencer") -> FlightData:
+def load_paper_flight(attas_path=None, *, aircraft: Aircraft = ATTAS, smoother: str = "spencer",
+                      chain: str = "paper") -> FlightData:
     """Read fAttasElv1.mat, fAttasAil1.mat, fAttasRud1.mat (in that order, 85 s, dt = 0.04 s,
     3 segments) from ``attas_path`` (default: $AERODERIV_ATTAS_DIR) and compute the CG
     channels and coefficients with :func:`coefficients_from_raw` (Spencer smoothing, ATTAS
-    biases, noseboom transfer): the data of the paper's Table 2.
+    biases, noseboom transfer): the data of the paper's Table 2. ``chain="matched"`` smooths
+    every signal alike (see :func:`coefficients_from_raw`).
     """
     d = attas_dir(attas_path)
     raw = read_attas([d / f for f in PAPER_FILES])
@@ -23,5 +25,5 @@ def load_paper_flight(attas_path=None, *, aircraft: Aircraft = ATTAS, smoother: 
         raise AeroderivError(
             f"{d}: the paper's records hold 2128 samples, these {raw.n_samples}: not the FVSysID files?"
         )
-    return coefficients_from_raw(raw, aircraft, smoother=smoother)
+    return coefficients_from_raw(raw, aircraft, smoother=smoother, chain=chain)
 
