@@ -50,22 +50,43 @@ from .nn import fit_scaling, predict_batch, scale, seed_slice
 from .paper import TABLE2_DELTA, TABLE2_EEM, TABLE2_PDM
 
 __all__ = ["ReproduceConfig", "Reproduction", "run_reproduction", "acceptance", "TABLE1_CHECKPOINTS",
-           "simulated_twin", "twin_noise_floor", "other_chain"]
+           "simulated_twin", "twin_flights", "twin_noise_floor", "other_chain", "noise_sigmas"]
 
 CHAINS = ("paper", "matched")
 
 
 def other_chain(chain: str) -> str:
     """The preprocessing chain that is not ``chain``."""
+    if chain not in CHAINS:
+        raise AeroderivError(f"unknown preprocessing chain {chain!r} (one of {', '.join(CHAINS)})")
     return CHAINS[1 - CHAINS.index(chain)]
+
+
+def _check_chain(flight: FlightData, chain: str, what: str) -> None:
+    """A flight that says which chain made it must say ``chain`` (a record from elsewhere may not say)."""
+    said = flight.meta.get("preprocessing", {}).get("chain") if isinstance(flight.meta, dict) else None
+    if said is not None and said != chain:
+        raise AeroderivError(f"{what} ({flight.name}) went through the {said!r} chain, but the "
+                             f"reproduction expects {chain!r} there")
 
 TABLE1_CHECKPOINTS = (1, 500, 5000, 15000)
 
-#: The twin's noise-aware check: an error counts as noise when it is within this many standard
-#: deviations of the draw-to-draw scatter. Three, not two: 13 derivatives are checked at once,
-#: and an unbiased estimator with Gaussian scatter passes all 13 at 2 sigma only about half the
-#: time (0.954^13 = 0.54), at 3 sigma 96.5% of the time (0.9973^13).
-NOISE_SIGMAS = 3.0
+#: The twin's noise-aware check: 13 derivatives are read at once against the scatter that the
+#: sensor noise causes, sigma, estimated from K other noise draws. Under "the estimate is unbiased
+#: and scatters like the EEM", a new draw's error over sigma follows Student's t with K - 1
+#: degrees of freedom times sqrt(1 + 1/K); the bound is its two-sided quantile with a
+#: Bonferroni share of NOISE_FAMILY_ALPHA per derivative, so that an unbiased estimator fails any
+#: of the 13 in at most 5% of flights (16 draws: 3.64 sigma; at a plain 2 sigma it would fail
+#: about half of them).
+NOISE_FAMILY_ALPHA = 0.05
+MIN_NOISE_DRAWS = 8
+
+
+def noise_sigmas(draws: int, n_checks: int = 13, alpha: float = NOISE_FAMILY_ALPHA) -> float:
+    """The bound, in sigmas, of the twin's noise-aware check (see :data:`NOISE_FAMILY_ALPHA`)."""
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(1 - alpha / (2 * n_checks), draws - 1) * np.sqrt(1 + 1 / draws))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +102,15 @@ class ReproduceConfig:
     chain: str = "paper"
     compare_seeds: int = 2
     noise_draws: int = 16
+
+    def __post_init__(self):
+        if self.chain not in CHAINS:
+            raise AeroderivError(f"ReproduceConfig: chain must be one of {', '.join(CHAINS)}, got {self.chain!r}")
+        if self.compare_seeds < 0:
+            raise AeroderivError(f"ReproduceConfig: compare_seeds must be >= 0, got {self.compare_seeds}")
+        if self.noise_draws != 0 and self.noise_draws < MIN_NOISE_DRAWS:
+            raise AeroderivError(f"ReproduceConfig: noise_draws must be 0 or at least {MIN_NOISE_DRAWS}, "
+                                 f"got {self.noise_draws}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -175,6 +205,7 @@ def run_reproduction(
     """
     t_start = time.perf_counter()
     timings = {}
+    _check_chain(flight, config.chain, "flight")
     fit_cfg = FitConfig(
         arch="paper", method="scg", iterations=config.iterations, seeds=config.seeds,
         seed=config.seed, keep_every=config.keep_every,
@@ -232,17 +263,21 @@ def run_reproduction(
         timings["exact_channels_seconds"] = time.perf_counter() - t0
 
     # --- the same records through the other preprocessing chain
-    if other_flight is not None and config.compare_seeds > 0:
+    if other_flight is not None:
         alt = other_chain(config.chain)
-        n_alt = min(config.compare_seeds, config.seeds)
-        log(f"SCG: {n_alt} seeds on the same records through the {alt!r} preprocessing chain")
+        _check_chain(other_flight, alt, "other_flight")
         t0 = time.perf_counter()
-        afit = fit_flight(other_flight, dataclasses.replace(fit_cfg, seeds=n_alt, keep_every=None))
-        table2[f"PDM_{alt}_chain"] = method_tables(afit.model, afit.X, afit.Y, methods=("PDM",))["PDM"]
         table2[f"EEM_{alt}_chain"] = eem_table(eem(other_flight, outputs, inputs))["EEM"]
+        n_alt = min(config.compare_seeds, config.seeds)
+        if n_alt > 0:
+            log(f"SCG: {n_alt} seed(s) on the same records through the {alt!r} preprocessing chain")
+            afit = fit_flight(other_flight, dataclasses.replace(fit_cfg, seeds=n_alt, keep_every=None))
+            table2[f"PDM_{alt}_chain"] = method_tables(afit.model, afit.X, afit.Y, methods=("PDM",))["PDM"]
         timings[f"{alt}_chain_seconds"] = time.perf_counter() - t0
     if noise_floor:
         table2["noise_floor"] = noise_floor
+        if "seconds" in noise_floor:
+            timings["noise_floor_seconds"] = noise_floor["seconds"]
 
     # --- joint network
     joint = None
@@ -315,8 +350,9 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
     RSTD within 0.1 point, every seed too; SCG below GD at every Table 1 checkpoint. Twin: PDM
     within 1% of the truth for |value| >= 0.04 (the issue's check, on each chain and on the exact
     channels) and, where the noise floor was measured, within the wider of 1% and
-    :data:`NOISE_SIGMAS` standard deviations of the draw-to-draw scatter that the sensor noise
-    alone causes (the EEM over other noise draws: :func:`twin_noise_floor`).
+    :func:`noise_sigmas` standard deviations of the draw-to-draw scatter that the sensor noise
+    causes in the EEM (:func:`twin_noise_floor`). A bias smaller than that bound cannot be told
+    from noise on one flight.
     """
     checks = []
 
@@ -325,6 +361,12 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
 
     t2 = rep.table2
     if real:
+        pre = "" if rep.config.chain == "paper" else "(matched chain, not the paper's) "
+        _add = add
+
+        def add(name, ok, detail):  # noqa: F811
+            _add(pre + name, ok, detail)
+
         for k, ref in TABLE2_PDM.items():
             if ref["rstd_pct"] is None or abs(ref["avg"]) < 0.04:
                 continue
@@ -348,22 +390,23 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
                 (f"PDM_{alt}_chain", f"raw-sensor path, {alt} chain", alt),
                 ("PDM_exact_channels", "exact CG channels", None)]
         floor = t2.get("noise_floor")
+        big = [k for k in rep.truth if k in t2["PDM"] and abs(rep.truth[k]) >= 0.04]
+        n_sig = noise_sigmas(floor["draws"], len(big)) if floor else None
         for meth, label, c in rows:
             if meth not in t2:
                 continue
-            for k, tv in rep.truth.items():
-                if k not in t2[meth] or abs(tv) < 0.04:
-                    continue
+            for k in big:
+                tv = rep.truth[k]
                 v = t2[meth][k]["avg"]
                 rel = 100 * (v / tv - 1)
                 add(f"PDM ({label}) {k} within 1% of truth", abs(rel) <= 1.0,
                     f"{v:.4f} vs {tv:.4f} ({rel:+.2f}%)")
-                if floor and c is not None and k in floor.get(c, {}):
-                    sd = floor[c][k]["std_pct"]
-                    tol = max(1.0, NOISE_SIGMAS * sd)
-                    add(f"PDM ({label}) {k} within 1% of truth or {NOISE_SIGMAS:g} sigma of the noise scatter",
-                        abs(rel) <= tol, f"{rel:+.2f}% = {rel / sd:+.1f} sigma (sigma {sd:.2f}% over "
-                        f"{floor['draws']} noise draws)")
+                sd = floor[c][k]["std_pct"] if floor and c is not None and k in floor.get(c, {}) else 0.0
+                if sd > 0:
+                    tol = max(1.0, n_sig * sd)
+                    add(f"PDM ({label}) {k} within 1% of truth or the noise bound",
+                        abs(rel) <= tol, f"{rel:+.2f}% = {rel / sd:+.1f} sigma, bound {n_sig:.2f} sigma "
+                        f"(sigma {sd:.2f}% over {floor['draws']} noise draws)")
     if rep.table1:
         for c in TABLE1_CHECKPOINTS:
             g, s = rep.table1["GD"].get(str(c)), rep.table1["SCG"].get(str(c))
@@ -452,6 +495,7 @@ def write_reproduction(rep: Reproduction, out_dir, *, real: bool, provenance: di
         f"Flight: {rep.flight_name}, {rep.X.shape[0]} samples. PDM and delta: {rep.config.seeds} seeds x "
         f"{rep.config.iterations} SCG iterations, one 5-1-13-1 network per coefficient, pooled over seeds "
         "and samples. EEM: least squares with Cramer-Rao bounds.",
+        _chain_sentence(rep.config.chain, real),
     ]
     if lref:
         head.append(f"Cl and Cn are referred to {lref} m; p = p b/(2V), r = r b/(2V) with b = {aircraft.span} m.")
@@ -490,6 +534,14 @@ def write_reproduction(rep: Reproduction, out_dir, *, real: bool, provenance: di
     return summary
 
 
+def _chain_sentence(chain: str, real: bool) -> str:
+    if chain == "paper":
+        return "Coefficients through the paper's preprocessing chain."
+    return ("Coefficients through the matched preprocessing chain (every signal smoothed alike), not the "
+            "paper's" + (": the printed values came from the paper's chain, so the comparison with them is "
+                         "not expected to hold to 0.5%." if real else "."))
+
+
 def _lateral_big(table: dict, truth: dict | None = None) -> list[str]:
     """The lateral keys of ``table`` with |value| >= 0.04 (the truth's value when given)."""
     if truth:
@@ -501,24 +553,27 @@ def _chains_markdown(rep: Reproduction) -> list[str]:
     """The derivatives through the two preprocessing chains, side by side."""
     chain, alt = rep.config.chain, other_chain(rep.config.chain)
     t2 = rep.table2
-    if f"PDM_{alt}_chain" not in t2:
+    if f"EEM_{alt}_chain" not in t2:
         return []
+    has_pdm = f"PDM_{alt}_chain" in t2
     n_alt = min(rep.config.compare_seeds, rep.config.seeds)
     lines = [
         "## Preprocessing chain",
         "",
-        f"The same records through the {alt!r} chain ({n_alt} seeds). The paper's chain pairs angular "
-        "accelerations from smoothed rates with unsmoothed rates and controls; the matched chain smooths "
-        "every signal alike (see `coefficients_from_raw`).",
+        f"The same records through the {alt!r} chain" + (f" (PDM: {n_alt} seed(s))" if has_pdm else "")
+        + ". The paper's chain pairs angular accelerations from smoothed rates with unsmoothed rates "
+        "and controls; the matched chain smooths every signal once, alike (see `coefficients_from_raw`).",
         "",
-        f"| key | PDM {chain} | PDM {alt} | change % | EEM {chain} | EEM {alt} | change % |",
-        "|---|---:|---:|---:|---:|---:|---:|",
     ]
+    head = ["key"] + ([f"PDM {chain}", f"PDM {alt}", "change %"] if has_pdm else []) + [f"EEM {chain}", f"EEM {alt}", "change %"]
+    lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for k in _lateral_big(t2["PDM"]):
-        a, b = t2["PDM"][k]["avg"], t2[f"PDM_{alt}_chain"][k]["avg"]
-        ea, eb = t2["EEM"][k]["avg"], t2[f"EEM_{alt}_chain"][k]["avg"]
-        lines.append(f"| {k} | {a:.4f} | {b:.4f} | {100 * (b / a - 1):+.2f} | {ea:.4f} | {eb:.4f} | "
-                     f"{100 * (eb / ea - 1):+.2f} |")
+        cells = [k]
+        pairs = ([("PDM", f"PDM_{alt}_chain")] if has_pdm else []) + [("EEM", f"EEM_{alt}_chain")]
+        for m0, m1 in pairs:
+            a_, b_ = t2[m0][k]["avg"], t2[m1][k]["avg"]
+            cells += [f"{a_:.4f}", f"{b_:.4f}", f"{100 * (b_ / a_ - 1):+.2f}"]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines + [""]
 
 
@@ -529,33 +584,34 @@ def _truth_markdown(rep: Reproduction) -> list[str]:
     cols = [("PDM", f"PDM {chain}"), (f"PDM_{alt}_chain", f"PDM {alt}"), ("EEM", f"EEM {chain}"),
             (f"EEM_{alt}_chain", f"EEM {alt}"), ("PDM_exact_channels", "PDM exact channels")]
     cols = [(m, lab) for m, lab in cols if m in t2]
+    pdms = [(m, c) for m, c in (("PDM", chain), (f"PDM_{alt}_chain", alt)) if m in t2]
     floor = t2.get("noise_floor")
-    head = "| key | truth | " + " | ".join(f"{lab} error %" for _, lab in cols)
+    head = ["key", "truth"] + [f"{lab} error %" for _, lab in cols]
     if floor:
-        head += f" | noise sigma % | PDM {chain} / sigma | PDM {alt} / sigma"
-    lines = [
-        "## Against the truth",
-        "",
-        "Error of each estimate against the twin's truth, %. The noise sigma is the draw-to-draw "
-        f"standard deviation of the EEM error over {floor['draws']} other draws of the same sensor noise "
-        f"(`twin_noise_floor`, {chain} chain; the {alt} chain's differs by a few hundredths): the scatter "
-        "that no estimator fitted to one flight escapes. An error of a few sigma is noise; a larger "
-        "one is bias (of the chain or of the method)."
-        if floor else "Error of each estimate against the twin's truth, %.",
-        "",
-        head + " |",
-        "|---|---:|" + "---:|" * (len(cols) + (3 if floor else 0)),
-    ]
+        head += [f"sigma % ({c})" for _, c in pdms] + [f"PDM {c} / sigma" for _, c in pdms]
+    lines = ["## Against the truth", ""]
+    if floor:
+        big = _lateral_big(t2["PDM"], truth)
+        lines += [
+            "Error of each estimate against the twin's truth, %. sigma is the draw-to-draw standard "
+            f"deviation of the EEM error over {floor['draws']} other draws of the same sensor noise "
+            "(`twin_noise_floor`, per chain): the scale of what the noise alone moves an estimate fitted "
+            "to one flight. An error of a few sigma is noise; a larger one is bias of the chain or of the "
+            f"method. The noise bound of the checks is {noise_sigmas(floor['draws'], len(big)):.2f} sigma "
+            "(all 13 derivatives at once, 5% family-wise: `noise_sigmas`).",
+            "",
+        ]
+    else:
+        lines += ["Error of each estimate against the twin's truth, %.", ""]
+    lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for k in _lateral_big(t2["PDM"], truth):
         err = {m: 100 * (t2[m][k]["avg"] / truth[k] - 1) for m, _ in cols}
-        cells = [f"{err[m]:+.2f}" for m, _ in cols]
-        if floor and k in floor[chain]:
-            sd = {c: floor[c][k]["std_pct"] for c in (chain, alt)}
-            cells += [f"{sd[chain]:.2f}", f"{err['PDM'] / sd[chain]:+.1f}",
-                      f"{err[f'PDM_{alt}_chain'] / sd[alt]:+.1f}" if f"PDM_{alt}_chain" in err else "-"]
-        elif floor:
-            cells += ["-", "-", "-"]
-        lines.append(f"| {k} | {truth[k]:.4f} | " + " | ".join(cells) + " |")
+        cells = [k, f"{truth[k]:.4f}"] + [f"{err[m]:+.2f}" for m, _ in cols]
+        if floor:
+            sd = {c: floor.get(c, {}).get(k, {}).get("std_pct", 0.0) for _, c in pdms}
+            cells += [f"{sd[c]:.2f}" if sd[c] > 0 else "-" for _, c in pdms]
+            cells += [f"{err[m] / sd[c]:+.1f}" if sd[c] > 0 else "-" for m, c in pdms]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines + [""]
 
 
@@ -565,6 +621,7 @@ def _report_markdown(rep: Reproduction, acc: dict, table2_md: str, real: bool) -
         "",
         f"Data: {'real ATTAS records' if real else 'simulated ATTAS twin (known truth)'} ({rep.flight_name}, "
         f"{rep.X.shape[0]} samples).",
+        _chain_sentence(rep.config.chain, real),
         f"Acceptance: {acc['n_checks'] - acc['n_failed']} of {acc['n_checks']} checks pass.",
         "",
         "## Table 2",
@@ -647,8 +704,8 @@ def twin_noise_floor(draws: int = 16, *, first_seed: int = 1, log: Callable[[str
     from .flight import coefficients_from_raw
     from .sim import simulate_flight
 
-    if draws < 2:
-        raise AeroderivError(f"twin_noise_floor: need at least 2 noise draws, got {draws}")
+    if draws < MIN_NOISE_DRAWS:
+        raise AeroderivError(f"twin_noise_floor: need at least {MIN_NOISE_DRAWS} noise draws, got {draws}")
     t0 = time.perf_counter()
     errs = {c: [] for c in CHAINS}
     keys = None

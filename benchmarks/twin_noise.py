@@ -15,6 +15,12 @@ within 1% of the truth; and how often all of them do at once.
     python -m benchmarks.twin_noise [--realisations K] [--seeds S] [--iterations N] [-o OUT.json]
 
 Prints a Markdown table (pasted into benchmarks/README.md) and writes every number to OUT.json.
+
+    python -m benchmarks.twin_noise --by-sensor [--realisations K]
+
+instead switches the noise on for one sensor group at a time (rate gyros, accelerometers,
+noseboom flow, controls, thrust, attitudes) and prints the EEM's draw-to-draw standard deviation
+through the matched chain for each: where the scatter comes from.
 """
 
 from __future__ import annotations
@@ -82,6 +88,41 @@ def run(realisations: int = 12, seeds: int = 2, iterations: int = 3000, log=prin
     return out
 
 
+SENSOR_GROUPS = {
+    "rate gyros": ("p", "q", "r"),
+    "accelerometers": ("ax_acc", "ay_acc", "az_acc"),
+    "noseboom flow": ("alpha_nb", "beta_nb", "V_nb"),
+    "controls": ("da", "de", "dr"),
+    "thrust": ("thrust_l", "thrust_r"),
+    "attitudes": ("phi", "theta", "psi"),
+}
+
+
+def by_sensor(realisations: int = 12, log=print) -> str:
+    """EEM scatter (matched chain) with the noise of one sensor group at a time, as Markdown."""
+    from aeroderiv_jax.sim import ATTAS_NOISE, NoiseSpec
+
+    rows, keys = [], None
+    for group, chans in SENSOR_GROUPS.items():
+        spec = NoiseSpec(std={c: v for c, v in ATTAS_NOISE.std.items() if c in chans})
+        errs = []
+        for r in range(realisations):
+            raw = simulate_flight(ATTAS, seed=r, noise=spec)
+            truth = raw.meta["truth"]
+            keys = keys or [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
+            t = eem_table(eem(coefficients_from_raw(raw, ATTAS, chain="matched")))["EEM"]
+            errs.append([100.0 * (t[k]["avg"] / truth[k] - 1.0) for k in keys])
+        rows.append((group, np.asarray(errs).std(0, ddof=1)))
+        log(f"  {group} done")
+    lines = [f"EEM through the matched chain, noise on one sensor group at a time (levels of "
+             f"ATTAS_NOISE): standard deviation of the error over {realisations} draws, %. Command: "
+             f"`python -m benchmarks.twin_noise --by-sensor --realisations {realisations}`.", "",
+             "| sensor group | " + " | ".join(keys) + " |", "|---|" + "---:|" * len(keys)]
+    for group, sd in rows:
+        lines.append(f"| {group} | " + " | ".join(f"{v:.2f}" for v in sd) + " |")
+    return "\n".join(lines)
+
+
 def markdown(r: dict) -> str:
     keys = r["keys"]
     cols = [f"{m} {c}" for c in CHAINS for m in METHODS]
@@ -113,11 +154,20 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="network seeds per fit (default 2)")
     ap.add_argument("--iterations", type=int, default=3000, help="SCG iterations (default 3000)")
     ap.add_argument("-o", "--output", help="write every number to this JSON file")
+    ap.add_argument("--by-sensor", action="store_true",
+                    help="EEM scatter with the noise of one sensor group at a time instead")
     a = ap.parse_args(argv)
     if a.realisations < 1 or a.seeds < 1 or a.iterations < 1:
         print("twin_noise: --realisations, --seeds and --iterations must be positive", file=sys.stderr)
         return 2
-    res = run(a.realisations, a.seeds, a.iterations, log=lambda s: print(s, file=sys.stderr, flush=True))
+    err = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    if a.by_sensor:
+        if a.realisations < 2:
+            print("twin_noise: --by-sensor needs at least 2 --realisations", file=sys.stderr)
+            return 2
+        print(by_sensor(a.realisations, log=err))
+        return 0
+    res = run(a.realisations, a.seeds, a.iterations, log=err)
     if a.output:
         from aeroderiv_jax._io import atomic_write_json, provenance
 

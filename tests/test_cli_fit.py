@@ -102,15 +102,18 @@ def test_bad_input_is_one_line(tmp_path, flight_csv):
     _one_line_error(r, "bad.npz")
     r = aeroderiv("reproduce", "--attas", tmp_path / "nodata", "-o", tmp_path / "o5")
     _one_line_error(r, "nodata")
-    r = aeroderiv("reproduce", "--noise-draws", 1, "-o", tmp_path / "o6")
+    assert not (tmp_path / "o5").exists()
+    r = aeroderiv("reproduce", "--noise-draws", 2, "-o", tmp_path / "o6")
     _one_line_error(r, "--noise-draws")
-    assert not (tmp_path / "o6").exists() or not any((tmp_path / "o6").iterdir())
+    r = aeroderiv("reproduce", "--compare-seeds", -1, "-o", tmp_path / "o6")
+    _one_line_error(r, "--compare-seeds")
+    assert not (tmp_path / "o6").exists()
 
 
 @pytest.mark.slow
 def test_reproduce_twice_on_the_twin(tmp_path):
     args = ("reproduce", "--seeds", 1, "--iterations", 20, "--table1-iterations", 30, "--no-joint",
-            "--noise-draws", 2)
+            "--noise-draws", 8)
     r1 = aeroderiv(*args, cwd=tmp_path)
     assert r1.returncode == 0, r1.stderr
     r2 = aeroderiv(*args, cwd=tmp_path)  # the default output is taken: a fresh one beside it
@@ -126,7 +129,7 @@ def test_reproduce_twice_on_the_twin(tmp_path):
     assert set(t1) == {"PDM", "delta", "EEM", "truth", "PDM_exact_channels", "PDM_matched_chain",
                        "EEM_matched_chain"}
     floor = json.loads((first / "noise_floor.json").read_text())
-    assert floor["draws"] == 2 and floor["noise_seeds"] == [1, 2]
+    assert floor["draws"] == 8 and floor["noise_seeds"] == list(range(1, 9))
     assert set(floor["paper"]) == set(floor["matched"]) and len(floor["paper"]) == 13
     assert all(v["std_pct"] > 0 for v in floor["paper"].values())
     tab1 = json.loads((first / "table1.json").read_text())
@@ -137,7 +140,7 @@ def test_reproduce_twice_on_the_twin(tmp_path):
     names = [c["check"] for c in summary["acceptance"]["checks"]]
     for label in ("raw-sensor path, paper chain", "raw-sensor path, matched chain", "exact CG channels"):
         assert sum(f"PDM ({label}) " in n and n.endswith("within 1% of truth") for n in names) == 13
-    assert sum(n.endswith("3 sigma of the noise scatter") for n in names) == 26
+    assert sum(n.endswith("within 1% of truth or the noise bound") for n in names) == 26
     report = (first / "report.md").read_text()
     assert "## Preprocessing chain" in report and "## Against the truth" in report
     assert np.isfinite(summary["timings"]["total_seconds"])

@@ -175,19 +175,14 @@ def test_real_records_are_read_in_si(attas_path):
     assert [s["rows"] for s in raw.meta["sources"]] == [626, 751, 751]
 
 
-def test_matched_chain_on_the_linear_truth():
-    """Every signal of the linear-in-time truth is smoothed alike. The smoother keeps lines, so
-    the rates and their derivatives come out exact; the noseboom signals are smooth but not
-    lines (trig of lines plus omega x r), and the 5-point end smoother keeps only lines, which
-    leaves a curvature error (sum_j w_j j^2 / 2) x'' dt^2 below 1e-6 of each flow signal's range."""
+def test_matched_chain_smooths_the_inputs_and_says_so():
     raw, truth = _truth()
     out = coefficients_from_raw(raw, ATTAS, chain="matched")
     assert out.meta["preprocessing"]["chain"] == "matched"
     assert coefficients_from_raw(raw, ATTAS).meta["preprocessing"]["chain"] == "paper"
+    # rates and their derivatives are lines here, which the smoother keeps: exact
     for name in ("p", "q", "r", "pdot"):
         np.testing.assert_allclose(out[name], truth[name], rtol=0, atol=_tol(truth, name))
-    for name in ("V", "alpha", "beta", "pstar", "rstar"):
-        np.testing.assert_allclose(out[name], truth[name], rtol=0, atol=1e-6 * np.abs(truth[name]).max())
     # the controls are smoothed (the paper's chain passes them through)
     from aeroderiv_jax.flight import smooth
 
@@ -195,6 +190,27 @@ def test_matched_chain_on_the_linear_truth():
     np.testing.assert_array_equal(coefficients_from_raw(raw, ATTAS)["dr"], raw["dr"])
     with pytest.raises(AeroderivError, match="chain must be 'paper' or 'matched'"):
         coefficients_from_raw(raw, ATTAS, chain="smoothed")
+
+
+@pytest.mark.parametrize("smoother", ["spencer", "savgol"])
+def test_matched_chain_is_the_chain_on_presmoothed_signals(monkeypatch, smoother):
+    """Reference: smooth every raw channel first (the filters are tested on their own), then run
+    the chain's arithmetic (tested against the known truth above) with smoothing switched off and
+    the plain central difference: the matched chain must equal it channel by channel."""
+    import aeroderiv_jax.flight._coefficients as C
+    from aeroderiv_jax.flight import differentiate, smooth
+
+    raw, _ = _truth()
+    kw = {"savgol_window": 11, "savgol_order": 3} if smoother == "savgol" else {}
+    fkw = {"window": 11, "order": 3} if smoother == "savgol" else {}
+    out = coefficients_from_raw(raw, ATTAS, chain="matched", smoother=smoother, **kw)
+    pre = raw.with_channels(**{c: smooth(raw[c], raw.segments, method=smoother, **fkw) for c in raw.channels})
+    monkeypatch.setattr(C, "smooth", lambda x, segs, method="spencer", **k: np.asarray(x, float))
+    monkeypatch.setattr(C, "derivative", lambda x, t, segs, method="spencer", **k: differentiate(x, t, segs))
+    ref = C.coefficients_from_raw(pre, ATTAS, chain="paper", smoother=smoother, **kw)
+    for name in ref.channels:
+        scale = np.abs(ref[name]).max()
+        np.testing.assert_allclose(out[name], ref[name], rtol=0, atol=1e-12 * scale + 1e-300, err_msg=name)
 
 
 @pytest.fixture(scope="module")
@@ -215,8 +231,9 @@ def test_matched_chain_removes_the_bias_of_the_papers_chain(clean_twin):
     keys = [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
     assert len(keys) == 13
     err = {}
-    for chain in ("paper", "matched"):
-        t = eem_table(eem(coefficients_from_raw(clean_twin, ATTAS, chain=chain)))["EEM"]
-        err[chain] = {k: 100 * (t[k]["avg"] / truth[k] - 1) for k in keys}
-    assert err["paper"]["Cl_p"] < -1.0 and err["paper"]["Cl_da"] < -1.0
-    assert max(abs(v) for v in err["matched"].values()) < 0.3, err["matched"]
+    for chain, smoother in (("paper", "spencer"), ("matched", "spencer"), ("matched", "savgol")):
+        t = eem_table(eem(coefficients_from_raw(clean_twin, ATTAS, chain=chain, smoother=smoother)))["EEM"]
+        err[chain, smoother] = {k: 100 * (t[k]["avg"] / truth[k] - 1) for k in keys}
+    assert err["paper", "spencer"]["Cl_p"] < -1.0 and err["paper", "spencer"]["Cl_da"] < -1.0
+    for smoother in ("spencer", "savgol"):
+        assert max(abs(v) for v in err["matched", smoother].values()) < 0.3, (smoother, err["matched", smoother])

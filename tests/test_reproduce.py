@@ -33,3 +33,47 @@ def test_table2_pdm_column_on_real_data(attas_path):
     assert rep.table1["SCG"]["1"] < rep.table1["GD"]["1"]
     assert rep.table1["SCG"]["500"] < rep.table1["GD"]["500"]
     assert np.isfinite(rep.rms_history).all()
+
+
+def test_noise_bound_is_students_t_with_a_bonferroni_share():
+    from scipy.stats import norm
+
+    from aeroderiv_jax.reproduce import noise_sigmas
+
+    # many draws: the normal quantile of a 5% family-wise two-sided test over 13 derivatives
+    assert abs(noise_sigmas(10**7, 13) - norm.ppf(1 - 0.05 / 26)) < 1e-3
+    # fewer draws: a wider bound (sigma itself is uncertain), and sqrt(1 + 1/K) for a new draw
+    assert noise_sigmas(8) > noise_sigmas(16) > noise_sigmas(64) > norm.ppf(1 - 0.05 / 26)
+    assert 3.5 < noise_sigmas(16) < 3.8
+
+
+def test_the_chain_is_named_and_checked(tmp_path):
+    """--chain matched on the twin: the other chain is the paper's, every label says so, and a
+    flight from the wrong chain is refused."""
+    from aeroderiv_jax import AeroderivError
+    from aeroderiv_jax.reproduce import ReproduceConfig, acceptance, run_reproduction, twin_flights
+
+    tw = twin_flights(0, chain="matched")
+    assert tw["flight"].meta["preprocessing"]["chain"] == "matched"
+    assert tw["other"].meta["preprocessing"]["chain"] == "paper"
+    cfg = ReproduceConfig(seeds=1, iterations=5, table1_iterations=0, joint=False, chain="matched",
+                          compare_seeds=1, noise_draws=0)
+    keys = ("CY_beta", "Cl_p")
+    floor = {"draws": 8, "paper": {k: {"mean_pct": 0.0, "std_pct": 0.5} for k in keys},
+             "matched": {k: {"mean_pct": 0.0, "std_pct": 0.0} for k in keys}}
+    rep = run_reproduction(tw["flight"], cfg, truth=tw["truth"], other_flight=tw["other"],
+                           noise_floor=floor, log=lambda s: None)
+    assert "PDM_paper_chain" in rep.table2 and "EEM_paper_chain" in rep.table2
+    names = [c["check"] for c in acceptance(rep, real=False)["checks"]]
+    assert sum(n.startswith("PDM (raw-sensor path, matched chain)") and n.endswith("of truth") for n in names) == 13
+    assert sum(n.startswith("PDM (raw-sensor path, paper chain)") and n.endswith("of truth") for n in names) == 13
+    # the noise bound only where sigma is known and positive (a zero sigma is skipped, not divided by)
+    bound = [n for n in names if n.endswith("noise bound")]
+    assert sorted(bound) == sorted(f"PDM (raw-sensor path, paper chain) {k} within 1% of truth or the noise bound"
+                                   for k in keys)
+    with pytest.raises(AeroderivError, match="'paper' chain"):
+        run_reproduction(tw["other"], cfg, log=lambda s: None)
+    with pytest.raises(AeroderivError, match="chain must be one of"):
+        ReproduceConfig(chain="smoothed")
+    with pytest.raises(AeroderivError, match="noise_draws"):
+        ReproduceConfig(noise_draws=3)

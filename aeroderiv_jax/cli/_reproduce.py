@@ -57,6 +57,7 @@ def run(args) -> int:
     from .._io import prepare_output_dir, provenance
     from ..aircraft import ATTAS
     from ..reproduce import (
+        MIN_NOISE_DRAWS,
         ReproduceConfig,
         other_chain,
         run_reproduction,
@@ -72,27 +73,30 @@ def run(args) -> int:
         raise AeroderivError(f"--table1-iterations {args.table1_iterations}: must be >= 0")
     if args.compare_seeds < 0:
         raise AeroderivError(f"--compare-seeds {args.compare_seeds}: must be >= 0")
-    if args.noise_draws < 0 or args.noise_draws == 1:
-        raise AeroderivError(f"--noise-draws {args.noise_draws}: must be 0 (skip) or at least 2")
+    if args.noise_draws != 0 and args.noise_draws < MIN_NOISE_DRAWS:
+        raise AeroderivError(f"--noise-draws {args.noise_draws}: must be 0 (skip) or at least {MIN_NOISE_DRAWS}")
+    if args.attas:
+        from ..flight._readers import attas_dir
+
+        attas = attas_dir(args.attas)  # a wrong folder fails before any output directory exists
     out = Path(args.output) if args.output else _fresh_default()
     out = prepare_output_dir(out, force=args.force)
     t0 = time.perf_counter()
     inputs = []
     if args.attas:
         from ..flight import load_paper_flight
-        from ..flight._readers import PAPER_FILES, attas_dir
+        from ..flight._readers import PAPER_FILES
 
-        d = attas_dir(args.attas)
+        d = attas
         inputs = [d / f for f in PAPER_FILES]
         print(f"reading the ATTAS records in {d} ({args.chain} preprocessing chain)")
         flight, truth, real, exact, floor = load_paper_flight(d, chain=args.chain), None, True, None, None
-        other = load_paper_flight(d, chain=other_chain(args.chain)) if args.compare_seeds else None
+        other = load_paper_flight(d, chain=other_chain(args.chain))
     else:
         print(f"simulating the ATTAS twin (seed {args.sim_seed}) through the raw-sensor path "
               f"({args.chain} preprocessing chain)")
         tw = twin_flights(args.sim_seed, chain=args.chain)
         flight, truth, exact, other = tw["flight"], tw["truth"], tw["exact"], tw["other"]
-        other = other if args.compare_seeds else None
         real, floor = False, None
         if args.noise_draws:
             print(f"noise floor: the EEM on {args.noise_draws} other noise draws of the twin")
@@ -100,7 +104,7 @@ def run(args) -> int:
     config = ReproduceConfig(
         seeds=args.seeds, seed=args.seed, iterations=args.iterations,
         table1_iterations=args.table1_iterations, joint=not args.no_joint, chain=args.chain,
-        compare_seeds=args.compare_seeds, noise_draws=0 if real else args.noise_draws,
+        compare_seeds=min(args.compare_seeds, args.seeds), noise_draws=0 if real else args.noise_draws,
     )
     rep = run_reproduction(flight, config, truth=truth, exact_flight=exact, other_flight=other,
                            noise_floor=floor)

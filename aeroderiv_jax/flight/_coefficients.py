@@ -35,16 +35,17 @@ The chain (:func:`coefficients_from_raw`):
 
 Smoothing and differentiation restart at every segment boundary (:mod:`._filters`).
 
-``chain="matched"`` (not the paper's) smooths every measured signal with the same smoother before
-step 2 - rates, accelerations, noseboom flow, controls, thrust, attitudes, density - and then
-uses only smoothed signals: the angular accelerations are the derivatives of the smoothed rates
-as before, but now the rates, p*, r*, the controls and the accelerations that enter the
-coefficients are smoothed too, and the flow variables are not smoothed a second time. Smoothing
-is linear, so a coefficient that is a linear combination of the regressors stays the same
-combination of the smoothed regressors: the paper's chain pairs smoothed angular accelerations
-with unsmoothed rates and controls, which biases the equation-error fit wherever the inputs
-change quickly (on the ATTAS twin, noise-free: Cl_p -1.7%, Cl_da -1.7%, CY_p +1.5%; matched:
-within 0.23%; ``tests/test_coefficients.py`` checks it).
+``chain="matched"`` (not the paper's) smooths every measured signal once, with the same smoother,
+before step 2 - rates, accelerations, noseboom flow, controls, thrust, attitudes, density - and
+then uses only those: the angular accelerations are the central differences (the 17-point
+differentiator above, whichever smoother) of the smoothed rates, the rates, p*, r*, the controls
+and the accelerations that enter the coefficients are the smoothed ones, and nothing is smoothed a
+second time. Smoothing is linear, so a coefficient that is a linear combination of the regressors
+stays, to first order (qbar, the rate products and the flow transfer are mildly nonlinear), the
+same combination of the smoothed regressors. The paper's chain pairs smoothed angular
+accelerations with unsmoothed rates and controls, which biases the equation-error fit wherever
+the inputs change quickly (on the noise-free ATTAS twin: Cl_p -1.7%, Cl_da -1.7%, CY_p +1.5%;
+matched: within 0.23%; ``tests/test_flight_coefficients.py`` checks it).
 """
 
 from __future__ import annotations
@@ -140,7 +141,7 @@ def coefficients_from_raw(
     ``raw.meta["flow_at"]``, default "noseboom". ``smoother``: "spencer" (the paper's) or
     "savgol" (``savgol_window``, ``savgol_order``) for smoothing and differentiation. ``chain``:
     "paper" (steps 1-6 above, the preprocessing behind Table 2) or "matched" (every signal
-    smoothed alike; module docstring).
+    smoothed once, alike; module docstring).
 
     Returns a FlightData on the same time and segments with t, alpha, beta, V, p, q, r, phi,
     theta, (psi), da, de, dr, rho, qbar, pstar, qstar, rstar, ax, ay, az, pdot, qdot, rdot, CX,
@@ -179,7 +180,7 @@ def coefficients_from_raw(
     acc = np.stack([get(c) - biases.get(c, 0.0) for c in ("ax_acc", "ay_acc", "az_acc")], -1)
     omega = np.stack([p, q, r], axis=-1)
 
-    # 2. flow variables at the CG, then smoothed
+    # 2. flow variables at the CG, then smoothed (the matched chain smoothed their inputs already)
     if flow_at == "noseboom":
         V, alpha, beta = flow_to_cg(get("V_nb"), get("alpha_nb"), get("beta_nb"), omega, aircraft.noseboom)
     else:
@@ -190,8 +191,13 @@ def coefficients_from_raw(
     if not matched:
         V, alpha, beta = sm(V), sm(alpha), sm(beta)
 
-    # 3. angular accelerations from the smoothed rates (smoothed already in the matched chain)
-    omega_dot = np.stack([dd(x if matched else sm(x)) for x in (p, q, r)], axis=-1)
+    # 3. angular accelerations from the smoothed rates; the matched chain's rates are smoothed
+    # already and take the plain central difference, so that a Savitzky-Golay differentiator does
+    # not smooth them a second time
+    if matched:
+        omega_dot = np.stack([derivative(x, t, segs, method="spencer") for x in (p, q, r)], axis=-1)
+    else:
+        omega_dot = np.stack([dd(sm(x)) for x in (p, q, r)], axis=-1)
 
     # 4. accelerations at the CG
     a_cg = accel_to_cg(acc, omega, omega_dot, aircraft.accelerometer)
