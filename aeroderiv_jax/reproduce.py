@@ -76,7 +76,7 @@ TABLE1_CHECKPOINTS = (1, 500, 5000, 15000)
 #: and scatters like the EEM", a new draw's error over sigma follows Student's t with K - 1
 #: degrees of freedom times sqrt(1 + 1/K); the bound is its two-sided quantile with a
 #: Bonferroni share of NOISE_FAMILY_ALPHA per derivative, so that an unbiased estimator fails any
-#: of the 13 in at most 5% of flights (16 draws: 3.64 sigma; at a plain 2 sigma it would fail
+#: of the 13 in at most 5% of flights (16 draws: 3.52 sigma; at a plain 2 sigma it would fail
 #: about half of them).
 NOISE_FAMILY_ALPHA = 0.05
 MIN_NOISE_DRAWS = 8
