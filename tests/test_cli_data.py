@@ -35,6 +35,18 @@ def test_data_writes_csv_and_sidecar(paper_csv, attas_path):
         np.testing.assert_array_equal(f[c], ref[c], err_msg=c)  # the CSV round trip is exact
 
 
+def test_data_matched_chain(attas_path, tmp_path):
+    out = tmp_path / "matched.csv"
+    assert main(["data", "attas", "--paper", "--chain", "matched", "--data-dir", str(attas_path), "-o", str(out)]) == 0
+    f = read_csv(out)
+    ref = load_paper_flight(attas_path, chain="matched")
+    for c in COLUMNS[1:]:
+        np.testing.assert_array_equal(f[c], ref[c], err_msg=c)
+    side = json.loads(out.with_suffix(".json").read_text())
+    assert side["provenance"]["config"]["chain"] == "matched"
+    assert not np.array_equal(f["dr"], load_paper_flight(attas_path)["dr"])  # the controls are smoothed
+
+
 def test_eem_prints_and_writes_json(paper_csv, tmp_path, capsys, attas_path):
     js = tmp_path / "eem.json"
     assert main(["eem", str(paper_csv), "--json", str(js)]) == 0

@@ -53,6 +53,9 @@ def register(subparsers) -> None:
                    help="aircraft description (default: the ATTAS preset, Cl/Cn on 10.75 m)")
     p.add_argument("--smoother", choices=("spencer", "savgol"), default="spencer",
                    help="smoothing and differentiation (default spencer: the paper's)")
+    p.add_argument("--chain", choices=("paper", "matched"), default="paper",
+                   help="preprocessing chain: the paper's (default; smoothed angular accelerations, "
+                   "unsmoothed rates and controls) or matched (every signal smoothed alike)")
     p.add_argument("--savgol-window", type=int, default=15, help="Savitzky-Golay window (default 15)")
     p.add_argument("--savgol-order", type=int, default=3, help="Savitzky-Golay order (default 3)")
     p.add_argument("-o", "--output", required=True, metavar="FLIGHT.csv",
@@ -114,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     raw = read_attas(files, segments=_parse_rows(args.segments), kind=args.kind)
     fd = coefficients_from_raw(
         raw, aircraft, smoother=args.smoother, savgol_window=args.savgol_window,
-        savgol_order=args.savgol_order,
+        savgol_order=args.savgol_order, chain=args.chain,
     )
     write_csv(out, fd, columns=CSV_COLUMNS)
     config = {
@@ -122,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
         "segments_rows": _parse_rows(args.segments),
         "kind": raw.meta["kind"],
         "smoother": args.smoother,
+        "chain": args.chain,
         "aircraft": args.aircraft or "ATTAS preset",
     }
     write_sidecar(out, fd, extra={"columns": CSV_COLUMNS, "provenance": provenance(config=config, inputs=files)})
