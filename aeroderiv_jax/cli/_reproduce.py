@@ -32,10 +32,10 @@ def register(sub):
                    help="coefficient preprocessing: the paper's (default) or 'matched' (every signal "
                    "smoothed alike); the other one is fitted beside it with --compare-seeds seeds")
     p.add_argument("--compare-seeds", type=int, default=2,
-                   help="seeds for the other preprocessing chain (default 2; 0 skips it)")
+                   help="PDM seeds for the other preprocessing chain (default 2; 0: its EEM only)")
     p.add_argument("--noise-draws", type=int, default=16,
                    help="twin only: other noise draws whose EEM scatter is the noise floor the "
-                   "errors are read against (default 16; 0 skips it)")
+                   "errors are read against (default 16, at least 8; 0 skips it)")
     p.add_argument("-o", "--output", metavar="OUT", help=f"output directory (default ./{DEFAULT_OUT}, "
                    "or a fresh numbered one beside it if that is taken)")
     p.add_argument("--force", action="store_true", help="write into an existing, non-empty OUT")
