@@ -118,6 +118,17 @@ def run(args) -> int:
         print((out / "table1.md").read_text())
     print(f"acceptance: {acc['n_checks'] - acc['n_failed']}/{acc['n_checks']} checks pass"
           + ("" if acc["passed"] else " (see report.md)"))
+    if not real:  # the twin: which chain and which criterion fail, at a glance
+        groups = {}
+        for c in acc["checks"]:
+            if not c["check"].startswith("PDM ("):
+                continue
+            label = c["check"][5:c["check"].index(")")]
+            crit = "noise bound" if c["check"].endswith("noise bound") else "1%"
+            ok, n = groups.get((label, crit), (0, 0))
+            groups[label, crit] = (ok + c["ok"], n + 1)
+        for (label, crit), (ok, n) in groups.items():
+            print(f"  PDM ({label}): {ok}/{n} within {'1% of the truth' if crit == '1%' else '1% or the noise bound'}")
     print(f"wrote {len(summary['files'])} files to {out}/")
     print(f"reproduce finished in {elapsed:.1f} s")
     return 0
