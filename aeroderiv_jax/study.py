@@ -59,6 +59,7 @@ from .nn import Model, fit_scaling, init_network, scale
 from . import train as T
 from .train import Status, status_message
 from .train import cost as _train_cost
+from .train._loop import drive_chunks, final_status
 
 __all__ = [
     "StudyConfig",
@@ -641,45 +642,29 @@ def study(keys, data, config: StudyConfig = StudyConfig(), *, mesh: Mesh | str |
 
     max_iters = config.iterations
     chunk = config.chunk or max(1, math.ceil(max_iters / 50))
-    bar = None
-    if progress and jax.process_index() == 0:  # one bar, on the first host
-        from tqdm import tqdm
+    def on_chunk(carry, k, bar):
+        cost_h = _to_host(carry.state.cost)[:n_seeds]
+        status_h = _to_host(carry.state.status)[:n_seeds]
+        if bar is not None:
+            bar.set_postfix(median_cost=f"{float(np.nanmedian(cost_h)):.4g}",
+                            failed=int(_seed_failed(status_h, cost_h, layout).sum()))
+        if callback is not None:
+            callback(k, cost_h, status_h)
 
-        bar = tqdm(total=max_iters, desc=f"study {n_seeds} seeds", unit="it")
-    interrupted = False
+    show_bar = progress and jax.process_index() == 0  # one bar, on the first host
     t_run = time.perf_counter()
     carry = start_c(p_dev, A_dev, B_dev)
-    k = 0
-    try:
-        while k < max_iters and (_to_host(carry.state.status) == _RUNNING).any():
-            k_next = min(max_iters, k + chunk)
-            try:
-                carry = jax.block_until_ready(
-                    advance_c(carry, A_dev, B_dev, _put(np.int32(k_next), mesh, P())))
-                k_prev, k = k, k_next
-                if bar is not None or callback is not None:
-                    cost_h = _to_host(carry.state.cost)[:n_seeds]
-                    status_h = _to_host(carry.state.status)[:n_seeds]
-                    if bar is not None:
-                        bar.update(k - k_prev)
-                        bar.set_postfix(median_cost=f"{float(np.nanmedian(cost_h)):.4g}",
-                                        failed=int(_seed_failed(status_h, cost_h, layout).sum()))
-                    if callback is not None:
-                        callback(k, cost_h, status_h)
-            except KeyboardInterrupt:
-                interrupted = True
-                break
-    finally:
-        if bar is not None:
-            bar.close()
+    carry, interrupted = drive_chunks(
+        lambda c, k: advance_c(c, A_dev, B_dev, _put(np.int32(k), mesh, P())), carry, max_iters, chunk,
+        running=lambda c: bool((_to_host(c.state.status) == _RUNNING).any()),
+        on_chunk=on_chunk if show_bar or callback is not None else None,
+        desc=f"study {n_seeds} seeds" if show_bar else None,
+    )
     run_seconds = time.perf_counter() - t_run
 
     s = carry.state
-    status = _to_host(s.status)[:n_seeds]
     kk = _to_host(s.k)[:n_seeds]
-    limit = np.where(kk >= max_iters, int(Status.MAX_STEPS),
-                     int(Status.INTERRUPTED) if interrupted else int(Status.MAX_STEPS))
-    status = np.where(status == _RUNNING, limit, status).astype(np.int32)
+    status = np.asarray(final_status(_to_host(s.status)[:n_seeds], kk, max_iters, interrupted))
     cost = _to_host(s.cost)[:n_seeds]
     params = tuple(_to_host(w)[:n_seeds] for w in s.params)
     history = _to_host(carry.history)[:n_seeds]

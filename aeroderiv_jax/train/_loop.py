@@ -36,6 +36,7 @@ __all__ = [
     "start",
     "advance",
     "final_status",
+    "drive_chunks",
     "run_algorithm",
     "default_gtol",
     "gradient_tolerance",
@@ -152,6 +153,43 @@ def final_status(status, k, max_iters: int, interrupted: bool = False):
         jnp.int32(Status.INTERRUPTED if interrupted else Status.RUNNING),
     )
     return jnp.where(status == RUNNING, limit, status).astype(jnp.int32)
+
+
+def drive_chunks(advance_to: Callable, carry, max_iters: int, chunk: int, *, running: Callable,
+                 on_chunk: Callable | None = None, desc: str | None = None):
+    """The host loop around compiled ``advance`` calls: chunk after chunk up to ``max_iters``.
+
+    ``advance_to(carry, k_next)`` continues the run to iteration ``k_next``; ``running(carry)``
+    says whether any member still runs; ``on_chunk(carry, k, bar)`` (optional) sees each finished
+    chunk, with the progress bar (None without one) for its postfix. ``desc`` given: a tqdm bar of
+    that name. A Ctrl-C (KeyboardInterrupt, also from ``on_chunk``) ends the loop with the last
+    finished chunk. Returns ``(carry, interrupted)``; :func:`final_status` then maps the members
+    still RUNNING.
+    """
+    bar = None
+    if desc is not None:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max_iters, desc=desc, unit="it")
+    interrupted = False
+    k = 0
+    try:
+        while k < max_iters and running(carry):
+            k_next = min(max_iters, k + chunk)
+            try:
+                carry = jax.block_until_ready(advance_to(carry, k_next))
+                if bar is not None:
+                    bar.update(k_next - k)
+                k = k_next
+                if on_chunk is not None:
+                    on_chunk(carry, k, bar)
+            except KeyboardInterrupt:
+                interrupted = True
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    return carry, interrupted
 
 
 def run_algorithm(algorithm: Algorithm, params, max_iters: int) -> RunOutput:

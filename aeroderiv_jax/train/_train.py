@@ -29,7 +29,7 @@ from ._cost import cost as _cost
 from ._cost import residuals as _residuals
 from ._gd import GdConfig, gd_algorithm
 from ._jaxopt_adapter import LbfgsConfig, NcgConfig, lbfgs_algorithm, ncg_algorithm
-from ._loop import RUNNING, advance, num_snapshots, start
+from ._loop import RUNNING, advance, drive_chunks, final_status, num_snapshots, start
 from ._optx import BfgsConfig, LmConfig, bfgs_algorithm, lm_algorithm
 from ._scg import ScgConfig, scg_algorithm
 from ._status import Status, status_message
@@ -367,53 +367,28 @@ def train(
         chunk = max(_MIN_CHUNK, math.ceil(max_iters / _DEFAULT_CHUNKS))
     chunk = int(chunk)
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=max_iters, desc=f"train {method}", unit="it")
-    interrupted = False
-    t_run = time.perf_counter()
-    try:
-        carry = jax.block_until_ready(start_c(params, Xj, Yj, gain_j))
-        k_target = 0
-        while True:
-            status_h = np.asarray(carry.state.status)
-            if not (status_h == RUNNING).any() or k_target >= max_iters:
-                break
-            k_prev = k_target
-            k_target = min(max_iters, k_target + chunk)
-            try:
-                new = advance_c(carry, jnp.int32(k_target), Xj, Yj, gain_j)
-                new = jax.block_until_ready(new)
-                carry = new
-                cost_h = np.asarray(carry.state.cost)
-                if bar is not None:
-                    bar.update(k_target - k_prev)
-                    finite = cost_h[np.isfinite(cost_h)]
-                    if finite.size:
-                        bar.set_postfix(cost=f"{float(finite.max()):.4g}")
-                if callback is not None:
-                    callback(
-                        ProgressInfo(k_target, max_iters, cost_h, np.asarray(carry.state.status))
-                    )
-            except KeyboardInterrupt:
-                interrupted = True
-                break
-    finally:
+    def on_chunk(carry, k, bar):
+        cost_h = np.asarray(carry.state.cost)
         if bar is not None:
-            bar.close()
+            finite = cost_h[np.isfinite(cost_h)]
+            if finite.size:
+                bar.set_postfix(cost=f"{float(finite.max()):.4g}")
+        if callback is not None:
+            callback(ProgressInfo(k, max_iters, cost_h, np.asarray(carry.state.status)))
+
+    t_run = time.perf_counter()
+    carry = jax.block_until_ready(start_c(params, Xj, Yj, gain_j))
+    carry, interrupted = drive_chunks(
+        lambda c, k: advance_c(c, jnp.int32(k), Xj, Yj, gain_j), carry, max_iters, chunk,
+        running=lambda c: bool((np.asarray(c.state.status) == RUNNING).any()),
+        on_chunk=on_chunk if progress or callback is not None else None,
+        desc=f"train {method}" if progress else None,
+    )
     run_seconds = time.perf_counter() - t_run
 
     s = carry.state
     k_h = np.asarray(s.k)
-    status_h = np.asarray(s.status).astype(np.int32)
-    limit = np.where(
-        k_h >= max_iters,
-        int(Status.MAX_STEPS),
-        int(Status.INTERRUPTED if interrupted else Status.RUNNING),
-    )
-    status_h = np.where(status_h == RUNNING, limit, status_h).astype(np.int32)
+    status_h = np.asarray(final_status(s.status, k_h, max_iters, interrupted))
     snap_iters = None
     if keep_every is not None:
         snap_iters = np.arange(num_snapshots(max_iters, keep_every)) * keep_every
