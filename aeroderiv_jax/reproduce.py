@@ -38,15 +38,14 @@ from .derivs import (
     derivative_rms_history,
     method_tables,
     pdm_seeds,
-    reconstruct,
     reconstruct_from_table,
     results_table,
     truth_table,
 )
 from .eem import eem, eem_table
-from .fitting import FitConfig, fit_flight, init_seed_params, prepare_arrays
+from .fitting import FitConfig, fit_flight, init_seed_params
 from .flight import FlightData
-from .nn import fit_scaling, predict_batch, scale, seed_slice
+from .nn import predict_batch, scale, seed_slice
 from .paper import TABLE2_DELTA, TABLE2_EEM, TABLE2_PDM
 
 __all__ = ["ReproduceConfig", "Reproduction", "run_reproduction", "acceptance", "TABLE1_CHECKPOINTS",
@@ -355,18 +354,14 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
     from noise on one flight.
     """
     checks = []
+    # on the real records the printed values come from the paper's chain: say when ours do not
+    pre = "(matched chain, not the paper's) " if real and rep.config.chain != "paper" else ""
 
     def add(name, ok, detail):
-        checks.append({"check": name, "ok": bool(ok), "detail": detail})
+        checks.append({"check": pre + name, "ok": bool(ok), "detail": detail})
 
     t2 = rep.table2
     if real:
-        pre = "" if rep.config.chain == "paper" else "(matched chain, not the paper's) "
-        _add = add
-
-        def add(name, ok, detail):  # noqa: F811
-            _add(pre + name, ok, detail)
-
         for k, ref in TABLE2_PDM.items():
             if ref["rstd_pct"] is None or abs(ref["avg"]) < 0.04:
                 continue
@@ -390,7 +385,7 @@ def acceptance(rep: Reproduction, *, real: bool) -> dict:
                 (f"PDM_{alt}_chain", f"raw-sensor path, {alt} chain", alt),
                 ("PDM_exact_channels", "exact CG channels", None)]
         floor = t2.get("noise_floor")
-        big = [k for k in rep.truth if k in t2["PDM"] and abs(rep.truth[k]) >= 0.04]
+        big = _lateral_big(t2["PDM"], rep.truth)
         n_sig = noise_sigmas(floor["draws"], len(big)) if floor else None
         for meth, label, c in rows:
             if meth not in t2:
@@ -506,7 +501,6 @@ def write_reproduction(rep: Reproduction, out_dir, *, real: bool, provenance: di
     names = list(rep.outputs)
     f("fig02_03_measured_vs_network.png", fig_measured_vs_predicted(rep.t_plot, rep.Y, rep.predicted, names))
     keys = [[derivative_key(o, i) for i in rep.inputs] for o in rep.outputs]
-    n_in = len(rep.inputs)
     for jo, o in enumerate(rep.outputs):
         f(f"fig04_05_rms_history_{o}.png", fig_derivative_history(
             rep.rms_iters, np.moveaxis(rep.rms_history[:, :, jo, :], 1, 0), keys[jo],
@@ -666,23 +660,23 @@ def simulated_twin(seed: int = 0, *, with_exact: bool = False, chain: str = "pap
     channels (regressors from the true states, coefficients without preprocessing) as a third
     item.
     """
-    tw = twin_flights(seed, chain=chain)
+    tw = twin_flights(seed, chain=chain, other=False)
     if not with_exact:
         return tw["flight"], tw["truth"]
     return tw["flight"], tw["truth"], tw["exact"]
 
 
-def twin_flights(seed: int = 0, *, chain: str = "paper") -> dict:
+def twin_flights(seed: int = 0, *, chain: str = "paper", other: bool = True) -> dict:
     """One simulated twin flight in every form the reproduction uses: ``raw`` (the simulator's
-    sensor signals), ``flight`` (through ``chain``), ``other`` (through the other chain),
-    ``exact`` (the exact CG channels) and ``truth`` (the derivative dict)."""
+    sensor signals), ``flight`` (through ``chain``), ``other`` (through the other chain; only
+    with ``other``), ``exact`` (the exact CG channels) and ``truth`` (the derivative dict)."""
     from .aircraft import ATTAS
     from .flight import coefficients_from_raw
     from .sim import simulate_flight
 
     raw = simulate_flight(ATTAS, seed=seed, name="ATTAS twin (simulated)")
     out = {"raw": raw, "truth": dict(raw.meta["truth"])}
-    for key, c in (("flight", chain), ("other", other_chain(chain))):
+    for key, c in (("flight", chain), ("other", other_chain(chain)))[: 2 if other else 1]:
         out[key] = coefficients_from_raw(raw, ATTAS, chain=c)
         out[key].name = raw.name + ("" if c == "paper" else f", {c} chain")
     exact = raw.with_channels(**{k: raw[f"{k}_true"] for k in ("da", "dr") if f"{k}_true" in raw})

@@ -16,19 +16,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ._fit import _names
+
 _HELP = "train many seeds together (one vmapped call, seeds sharded over devices) and compare " \
         "the derivatives' spread over seeds with their spread over samples"
-
-
-def _names(s: str, what: str):
-    from .._errors import AeroderivError
-
-    names = tuple(n.strip() for n in s.split(",") if n.strip())
-    if not names:
-        raise AeroderivError(f"--{what}: give at least one channel name")
-    if len(set(names)) != len(names):
-        raise AeroderivError(f"--{what} {s!r}: a channel is named twice")
-    return names
 
 
 def register(sub) -> None:
