@@ -1,6 +1,6 @@
 """``python -m benchmarks [--quick] [--json out.json] [--only a,b] [--no-readme]``
 
-Runs every benchmark of issue 8, each in a fresh Python process (so that one benchmark's XLA
+Runs every benchmark, each in a fresh Python process (so that one benchmark's XLA
 flags, threads or compiled caches cannot colour another's), collects the results with the
 machine they ran on and the command into one JSON file (``--json``) and into the results
 section of ``benchmarks/README.md`` (between the ``results:begin`` / ``results:end`` markers;
@@ -146,7 +146,7 @@ def _generic_markdown(result, prefix="", rows=None, limit=40):
 
 
 def _targets(results: dict) -> list[list]:
-    """The aims of issue 8 with the measured values (where the benchmark ran)."""
+    """The benchmarks' aims with the measured values (where the benchmark ran)."""
     rows = []
 
     def get(name, *path):
@@ -183,7 +183,7 @@ def _targets(results: dict) -> list[list]:
     for k, d in settings.items():
         if k.startswith("default"):
             v = d.get("throughput_vs_one_chunk")
-            row(f"chunked training ({k}) / one chunk throughput", ">= 0.95 (train issue)", v,
+            row(f"chunked training ({k}) / one chunk throughput", ">= 0.95", v,
                 None if v is None else v >= 0.95)
     for arch, d in (get("pdm", "archs") or {}).items():
         v = (d.get("ratio_to_pdm") or {}).get("delta")
@@ -212,7 +212,7 @@ def _markdown(results: dict, meta: dict) -> str:
         lines += [f"Results not re-run come from `{mf['command']}` of {mf['date']} (same "
                   "machine); each section says when it ran.", ""]
     lines += [
-        "### Aims of issue 8",
+        "### Aims",
         "",
         table(["quantity", "aim", "measured", ""], _targets(results)),
         "",
@@ -258,7 +258,9 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     timeout = args.timeout or (1200.0 if args.quick else 7200.0)
-    shown = [a for a in (sys.argv[1:] if argv is None else argv)]
+    # a result file names the files it was given, not the machine's folders
+    shown = [os.path.basename(a) if os.path.isabs(a) else a
+             for a in (sys.argv[1:] if argv is None else argv)]
     command = "python -m benchmarks" + ("".join(" " + shlex.quote(a) for a in shown))
     meta = {"command": command, "quick": args.quick,
             "date": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
@@ -271,7 +273,7 @@ def main(argv=None) -> int:
         for name, r in old.get("results", {}).items():
             r.setdefault("run", {"date": old["meta"]["date"], "command": old["meta"]["command"]})
             results[name] = r
-        meta["merged_from"] = {"file": args.merge, "date": old["meta"]["date"],
+        meta["merged_from"] = {"file": os.path.basename(args.merge), "date": old["meta"]["date"],
                                "command": old["meta"]["command"]}
     for name, module, what in BENCHMARKS:
         if name not in chosen:

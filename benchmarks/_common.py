@@ -1,6 +1,6 @@
 """What every benchmark shares: JAX set-up, the machine record, the ATTAS problem, timing.
 
-Timing rules (issue 8): every comparison is measured side by side in one process, the
+Timing rules: every comparison is measured side by side in one process, the
 contenders interleaved round-robin (A B C A B C ...) so that a change of machine load hits all
 of them alike, each timed ``repeats`` times after a warm-up call (compilation excluded), and
 reported as the median with the ratio of medians.
@@ -102,14 +102,26 @@ def machine_info() -> dict:
 
 
 def attas_dir() -> Path | None:
-    """The ATTAS records: $AERODERIV_ATTAS_DIR, ../shared/data/attas, shared/data/attas, or
-    /work/shared/data/attas; None when none of them holds the paper's files."""
+    """The ATTAS records: $AERODERIV_ATTAS_DIR, ../shared/data/attas or shared/data/attas beside
+    the project; None when none of them holds the paper's files."""
     cands = [os.environ.get("AERODERIV_ATTAS_DIR")]
-    cands += [REPO.parent / "shared/data/attas", REPO / "shared/data/attas", "/work/shared/data/attas"]
+    cands += [REPO.parent / "shared/data/attas", REPO / "shared/data/attas"]
     for c in cands:
         if c and (Path(c) / "fAttasElv1.mat").is_file():
             return Path(c)
     return None
+
+
+def data_label(d) -> str:
+    """How a result file names a data folder: relative to the project where it lies beside it
+    (``../shared/data/attas``), else by its last two parts; never a machine's absolute path."""
+    d = Path(d).resolve()
+    for base, prefix in ((REPO, ""), (REPO.parent, "../")):
+        try:
+            return prefix + str(d.relative_to(base.resolve()))
+        except ValueError:
+            pass
+    return str(Path(*d.parts[-2:]))
 
 
 def paper_flight():
@@ -119,14 +131,14 @@ def paper_flight():
     if d is not None:
         from aeroderiv_jax.flight import load_paper_flight
 
-        return load_paper_flight(d), f"ATTAS fAttasElv1+Ail1+Rud1 ({d})"
+        return load_paper_flight(d), f"ATTAS fAttasElv1+Ail1+Rud1 ({data_label(d)})"
     from aeroderiv_jax.sim import simulate_flight
 
     return simulate_flight(seed=0), "simulated ATTAS twin (aeroderiv_jax.sim.simulate_flight, seed 0): real records not found"
 
 
 def paper_problem(seeds: int = 1, seed: int = 0, dtype=None, flight=None, source=None) -> dict:
-    """The convergence problem of issue 8: inputs beta, p*, r*, da, dr -> CY, Cl, Cn, Eq. 13
+    """The convergence problem of the benchmarks: inputs beta, p*, r*, da, dr -> CY, Cl, Cn, Eq. 13
     scaling to [-0.9, 0.9], one network per output 5 -> 1 -> 13 -> 1 (``parse_arch("paper")``),
     initial weights as ``fit_flight`` draws them (``init_seed_params``).
 

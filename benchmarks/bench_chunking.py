@@ -1,4 +1,4 @@
-"""Issue 2, item 8: train() as a Python loop over jitted chunks against one chunk.
+"""train() as a Python loop over jitted chunks against one chunk.
 
 A chunked run (progress bar, Ctrl-C between chunks) executes the same compiled
 ``lax.while_loop`` as a one-chunk run, continuing the same state, but returns to Python after

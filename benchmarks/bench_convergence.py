@@ -1,4 +1,4 @@
-"""Issue 8, item 1: convergence on the real ATTAS problem with the paper's networks.
+"""Convergence on the real ATTAS problem with the paper's networks.
 
 Inputs beta, p*, r*, da, dr -> CY, Cl, Cn (the paper's data, Eq. 13 scaling), one network per
 output 5 -> 1 -> 13 -> 1, trained together (``batch="outputs"``) from the initial weights

@@ -1,4 +1,4 @@
-"""Issue 8, item 6: the wall time of ``aeroderiv reproduce`` on the real data.
+"""The wall time of ``aeroderiv reproduce`` on the real data.
 
 Runs the command a user runs, in a fresh process (imports, data reading, compilation,
 training of every seed, derivatives, tables, figures and writing included), into a temporary
@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from ._common import REPO, attas_dir, log, med, table
+from ._common import REPO, attas_dir, data_label, log, med, table
 
 NAME = "end_to_end"
 QUICK_ARGS = ["--seeds", "2", "--iterations", "200", "--table1-iterations", "200"]
@@ -51,8 +51,8 @@ def run(quick: bool = False) -> dict:
             files = sorted(os.path.relpath(os.path.join(r, f), out)
                            for r, _, fs in os.walk(out) for f in fs) if os.path.isdir(out) else []
     return {
-        "command": "aeroderiv " + " ".join(args),
-        "data": str(d) if d is not None else "simulated twin (ATTAS records not found)",
+        "command": "aeroderiv " + " ".join(data_label(a) if a == str(d) else a for a in args),
+        "data": data_label(d) if d is not None else "simulated twin (ATTAS records not found)",
         "quick": quick,
         "repeats": repeats,
         "wall_seconds": med(times),

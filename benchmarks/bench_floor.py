@@ -1,4 +1,4 @@
-"""Issue 8, item 2: the cost of an SCG iteration against the machine's floor.
+"""The cost of an SCG iteration against the machine's floor.
 
 * SCG seconds per iteration / seconds of one gradient evaluation of the same cost (Eq. 15 on
   the ATTAS problem, paper's networks). An SCG pass needs a gradient for the curvature (step 2)

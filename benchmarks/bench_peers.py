@@ -1,4 +1,4 @@
-"""Issue 8, item 3: our SCG against the peers a user would otherwise write.
+"""Our SCG against the peers a user would otherwise write.
 
 Peers (``benchmarks/peers``): the same SCG (same decisions, see ``aeroderiv_jax/train/_scg.py``)
 on the same network, in plain NumPy with hand-derived back-propagation (the shape of a MATLAB

@@ -1,4 +1,4 @@
-"""Issue 8, item 5: seeds trained together (vmap) against one run after another.
+"""Seeds trained together (vmap) against one run after another.
 
 1, 8, 32 and 128 seeds (``--quick``: 1, 8, 32), the ATTAS problem with the paper's networks (3 output networks 5 -> 1 -> 13 -> 1 per seed),
 initial weights as ``fit_flight`` draws them for S seeds. Contenders, side by side:

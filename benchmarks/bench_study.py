@@ -1,6 +1,6 @@
-"""Issue 7: throughput of a multi-seed study (32 seeds) against 32 sequential runs.
+"""Throughput of a multi-seed study (32 seeds) against 32 sequential runs.
 
-The ATTAS problem of issue 8 (the paper's records where present, else the simulated twin):
+The benchmarks' ATTAS problem (the paper's records where present, else the simulated twin):
 inputs beta, p*, r*, da, dr -> CY, Cl, Cn, one 5 -> 1 -> 13 -> 1 network per output, 32 seeds
 drawn as ``aeroderiv fit --seeds 32`` draws them, SCG with gtol = 0 (every network does every
 iteration). Contenders, interleaved round-robin, medians of repeats, compilation excluded:
@@ -9,7 +9,7 @@ iteration). Contenders, interleaved round-robin, medians of repeats, compilation
   user runs one seed at a time; ``sequential_per_network``: 96 calls of ``train(..., batch=None)``
   (a lone network keeps SCG's ``lax.cond``). The faster of the two is the baseline.
 * ``study_vmap_autodiff``: ``study`` with every seed in one vmapped block on one device and the
-  autodiff cost (``train.cost``): the "quick vmap" of the issue;
+  autodiff cost (``train.cost``): the "quick vmap" a user would write first;
 * ``study_vmap_fused``: the same with the fused kernel (:func:`aeroderiv_jax.study.fused_cost`);
 * ``study_blocked_1dev``: fused kernel, cache-sized seed blocks (the CPU default), one device;
 * ``study_default``: what ``study`` does by default here: fused kernel, default block, the seed

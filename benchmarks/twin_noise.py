@@ -1,4 +1,4 @@
-"""How close to the truth can any estimator come on the ATTAS twin? (issue 5, the twin acceptance)
+"""How close to the truth can any estimator come on the ATTAS twin?
 
 The twin's sensor noise is the level measured on the ATTAS records (``ATTAS_NOISE``). One flight
 is one draw of that noise; an estimate's error on it is bias (the preprocessing chain, the
