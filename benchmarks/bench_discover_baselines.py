@@ -1,6 +1,6 @@
-"""Benchmark (issue 6 item 8): recall and false discoveries of the discovery workflow against
+"""Benchmark: recall and false discoveries of the discovery workflow against
 forward stepwise regression with an ordinary partial F test (F_in = 20) and sparse regression
-(PySINDy's STLSQ; the own implementation :func:`aeroderiv_jax.discover.stlsq` when PySINDy is
+(PySINDy's STLSQ; the own implementation :func:`aeroderiv_jax.discover._baselines.stlsq` when PySINDy is
 not installed), on the hidden-effect suite's flights and noise conditions, white and coloured.
 
 Both baselines get the same candidate library: every monomial of degree 1 to 3 of the candidate
@@ -37,9 +37,11 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from aeroderiv_jax._io import atomic_write_json, provenance  # noqa: E402
-from aeroderiv_jax.discover import (CANDIDATE_CHANNELS, EFFECTS, NOISE_CONDITIONS, add_noise,  # noqa: E402
-                                    design_matrix, linear_baseline, polynomial_library,
-                                    stepwise_regression, stlsq, suite_flight, term_name)
+from aeroderiv_jax.discover import (EFFECTS, NOISE_CONDITIONS, add_noise,  # noqa: E402
+                                    linear_baseline, suite_flight, term_name)
+from aeroderiv_jax.discover._baselines import (polynomial_library,  # noqa: E402
+                                               stepwise_regression, stlsq)
+from aeroderiv_jax.discover._terms import CANDIDATE_CHANNELS, design_matrix  # noqa: E402
 
 OUTPUTS = ("CY", "Cl", "Cn", "CL", "Cm")
 
@@ -49,7 +51,7 @@ try:
     STLSQ_IMPL = f"PySINDy {ps.__version__} STLSQ"
 except ImportError:  # pragma: no cover - depends on the bench extra
     ps = None
-    STLSQ_IMPL = "own STLSQ (aeroderiv_jax.discover.stlsq; PySINDy not installed)"
+    STLSQ_IMPL = "own STLSQ (aeroderiv_jax.discover._baselines.stlsq; PySINDy not installed)"
 
 
 def _stlsq_fit(F0, L, y, thr):

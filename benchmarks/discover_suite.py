@@ -1,4 +1,4 @@
-"""The hidden-effect suite of the discovery workflow (GitHub issue 6, item 7).
+"""The hidden-effect suite of the discovery workflow.
 
 For each hidden effect of :data:`aeroderiv_jax.discover.EFFECTS` and the clean control, one
 noise-free simulated flight (the ATTAS twin on the suite's manoeuvres), then coefficient noise at
@@ -52,25 +52,25 @@ def run_one(flight, effect, frac, tau, seed, cfg):
     t0 = time.perf_counter()
     res = discover(noisy, ATTAS, config=cfg)
     wall = time.perf_counter() - t0
-    names = [e["name"] for e in res.effects]
+    names = [e["name"] for e in res.refit.effects]
     expected = [effect] if effect else []
     correct = sorted(names) == sorted(expected)
     row = {"effect": effect or "clean", "fraction": frac, "tau": tau, "seed": seed,
            "named": names, "correct": correct, "wall_s": round(wall, 1),
-           "effects": res.effects, "gap": res.gap,
-           "max_abs_t_rejected": max([abs(c["t"]) for c in res.candidates if not c["accepted"]],
+           "effects": res.refit.effects, "gap": res.refit.gap,
+           "max_abs_t_rejected": max([abs(c["t"]) for c in res.naming.candidates if not c["accepted"]],
                                      default=0.0),
-           "top_rejected": max([c for c in res.candidates if not c["accepted"]],
+           "top_rejected": max([c for c in res.naming.candidates if not c["accepted"]],
                                key=lambda c: abs(c["t"]), default={}).get("name"),
-           "candidates": res.candidates,
-           "threshold": res.threshold, "windows": len(res.windows)}
+           "candidates": res.naming.candidates,
+           "threshold": res.naming.threshold, "windows": len(res.disagreement.windows)}
     if effect:
         c = EFFECTS[effect]["coefficient"]
-        g = res.gap[c]
+        g = res.refit.gap[c]
         row["shrink"] = 1.0 - g["after"] / g["before"]
         row["pass"] = correct and row["shrink"] >= 0.5
         spec = EFFECTS[effect]
-        found = [e for e in res.effects if e["name"] == effect]
+        found = [e for e in res.refit.effects if e["name"] == effect]
         if found:
             row["estimate"] = found[0]["estimate"]
             row["truth"] = spec["value"]
@@ -94,12 +94,12 @@ def run_real(path, out, iterations):
     write_report(res, out, force=True, provenance=provenance(config=cfg.to_dict(), inputs=[path]))
     print(f"{flight.name}: {flight.n_samples} samples, alpha "
           f"{np.degrees(flight['alpha'].min()):.1f}..{np.degrees(flight['alpha'].max()):.1f} deg")
-    for e in res.effects:
+    for e in res.refit.effects:
         print(f"- {e['sentence']} ({e['estimate']:.4g} +- {e['std_error']:.2g}, t = "
               f"{e['statistic']['t']:.1f}, white-noise t {e['statistic']['t_white']:.1f})")
-    for k, g in res.gap.items():
+    for k, g in res.refit.gap.items():
         print(f"  gap {k}: {g['before']} -> {g['after']}")
-    for n in res.notes:
+    for n in res.refit.notes:
         print(f"  note: {n}")
     print(f"wrote {out}")
     return 0

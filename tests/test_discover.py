@@ -10,31 +10,31 @@ import scipy.stats
 from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.discover import (
     Term,
+    linear_baseline,
+    model_from_json,
+    model_to_json,
+    term,
+    term_name,
+    term_sentence,
+)
+from aeroderiv_jax.discover._baselines import polynomial_library, stepwise_regression, stlsq
+from aeroderiv_jax.discover._select import candidate_forms
+from aeroderiv_jax.discover._stats import (
     andrews_lag,
     ar_filter,
     ar_fit,
     autocovariance,
-    candidate_forms,
-    design_matrix,
     diff_noise_std,
-    evaluate_term,
     excess_windows,
     hac_covariance,
     hv_block_cv,
-    linear_baseline,
-    model_from_json,
-    model_to_json,
     ols,
-    polynomial_library,
-    stepwise_regression,
-    stlsq,
-    term,
-    term_name,
-    term_sentence,
     term_test,
 )
+from aeroderiv_jax.discover._terms import design_matrix
+from aeroderiv_jax.sim._terms import evaluate_term
 from aeroderiv_jax.discover._report import term_derivative
-from aeroderiv_jax.discover._workflow import _profile_knot
+from aeroderiv_jax.discover._select import _profile_knot
 
 EPS = np.finfo(float).eps
 
@@ -54,7 +54,8 @@ def _ar1(rng, n, a, segments=(0,)):
 
 
 def test_evaluate_term_matches_the_simulator_term_definition():
-    from aeroderiv_jax.sim import extra_term, term_value
+    from aeroderiv_jax.sim import extra_term
+    from aeroderiv_jax.sim._terms import term_value
 
     rng = np.random.default_rng(0)
     x = {c: rng.normal(0, 0.1, 50) for c in ("alpha", "beta", "pstar", "da", "dr")}
@@ -372,7 +373,7 @@ def test_design_matrix_shapes_and_missing_channel():
 
 
 def test_aliases_are_candidates_the_flight_cannot_tell_apart():
-    from aeroderiv_jax.discover._workflow import _aliases
+    from aeroderiv_jax.discover._select import _aliases
 
     rng = np.random.default_rng(15)
     n = 400

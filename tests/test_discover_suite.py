@@ -1,4 +1,4 @@
-"""A small part of the hidden-effect suite (issue 6 item 7) and the ``aeroderiv discover`` CLI.
+"""A small part of the hidden-effect suite and the ``aeroderiv discover`` CLI.
 
 One effect (the dihedral effect changing with angle of attack, Cl_beta_alpha) and the clean
 control, on the suite's reduced manoeuvres, with 5% coloured noise (tau = 0.5 s); the whole
@@ -69,12 +69,12 @@ def test_cli_names_the_hidden_effect_and_the_gap_halves(flights, tmp_path):
 def test_clean_control_reports_nothing(flights):
     flight = add_noise(flights[1], 0.05, 0.5, seed=4)
     res = discover(flight, None, config=CFG)
-    assert res.effects == []
-    assert all(abs(c["t"]) < res.threshold or not c["accepted"] for c in res.candidates)
-    for c, g in res.gap.items():
+    assert res.refit.effects == []
+    assert all(abs(c["t"]) < res.naming.threshold or not c["accepted"] for c in res.naming.candidates)
+    for c, g in res.refit.gap.items():
         assert g["after"] == g["before"]
     # the white-noise t statistic would have passed spurious terms on this coloured record
-    assert max(abs(c["t_white"]) for c in res.candidates) > max(abs(c["t"]) for c in res.candidates)
+    assert max(abs(c["t_white"]) for c in res.naming.candidates) > max(abs(c["t"]) for c in res.naming.candidates)
 
 
 def test_simulation_matches_the_project_simulator_and_converges(flights):

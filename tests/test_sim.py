@@ -11,6 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import aeroderiv_jax.sim as sim
+from aeroderiv_jax.sim import _aero, _eom, _manoeuvres, _noise, _terms
 from aeroderiv_jax import ATTAS, AeroderivError
 from aeroderiv_jax.cli import main
 from aeroderiv_jax.flight import (
@@ -178,9 +179,9 @@ def test_pure_roll_decays_with_the_analytic_time_constant(substeps):
 
 def _rk4_case(n=51):
     tr = trim(ATTAS, attas_aero())
-    m = sim.multistep((1, 1), channel="da", amplitude=np.deg2rad(8.0), unit=0.8, start=0.3,
+    m = _manoeuvres.multistep((1, 1), channel="da", amplitude=np.deg2rad(8.0), unit=0.8, start=0.3,
                       rise=0.2, duration=(n - 1) * 0.04)
-    e = sim.multistep((1, 1), channel="de", amplitude=np.deg2rad(-2.0), unit=0.6, start=0.5,
+    e = _manoeuvres.multistep((1, 1), channel="de", amplitude=np.deg2rad(-2.0), unit=0.6, start=0.5,
                       rise=0.2, duration=(n - 1) * 0.04)
     r = sim.rudder_doublet(amplitude=np.deg2rad(3.0), width=0.6, gap=0.1, start=0.4,
                            duration=(n - 1) * 0.04)
@@ -221,7 +222,7 @@ def test_state_derivative_matches_numpy_transcription():
     f = np_eom(ATTAS, dict(ATTAS_DERIVATIVES), tr.rho)
     xs = np.asarray(simulate(ATTAS, attas_aero(), controls, thrust, tr.state, dt=0.04,
                              rho=tr.rho, substeps=2))
-    acp = sim.aircraft_params(ATTAS)
+    acp = _eom.aircraft_params(ATTAS)
     for k in (10, 30, 45):
         got = np.asarray(sim.state_derivative(acp, attas_aero(), jnp.asarray(xs[k]),
                                               jnp.asarray(controls[k]), jnp.asarray(thrust[k]),
@@ -261,7 +262,7 @@ def test_trim_with_extra_terms_and_bad_input():
     terms = [{"coefficient": "Cm", "kind": "term", "factors": {"alpha": 2}, "value": -3.0}]
     aero = attas_aero(terms)
     tr = trim(ATTAS, aero)
-    xdot = np.asarray(sim.state_derivative(sim.aircraft_params(ATTAS), aero,
+    xdot = np.asarray(sim.state_derivative(_eom.aircraft_params(ATTAS), aero,
                                            jnp.asarray(tr.state), jnp.asarray(tr.controls),
                                            jnp.asarray(tr.thrust), tr.rho))
     assert np.all(np.abs(xdot[:6]) <= 64 * EPS * G)
@@ -293,7 +294,7 @@ def test_paper_sequence_layout(clean_flight):
     assert fd.meta["truth"] == dict(ATTAS_DERIVATIVES)
     assert fd.meta["biases"] == {} and fd.meta["lateral_ref_length"] == 10.75
     # noise-free: the measured channels are the truth
-    for ch in sim.MEASURED_CHANNELS:
+    for ch in _noise.MEASURED_CHANNELS:
         np.testing.assert_array_equal(fd[ch], fd[f"{ch}_true"])
     # amplitudes of the real records (measured there: |phi| ~30 deg, |beta| ~3.5-4 deg,
     # alpha -0.7 .. 5.2 deg): same order here
@@ -327,7 +328,7 @@ def test_outputs_consistent_with_equations_of_motion(clean_flight):
     x = {k: fd[k] for k in ("alpha", "beta", "pstar", "qstar", "rstar")}
     x.update(da=fd["da_true"], de=fd["de_true"], dr=fd["dr_true"])
     C = np_coefficients(dict(ATTAS_DERIVATIVES), x)
-    for c in sim.COEFFICIENTS:
+    for c in _aero.COEFFICIENTS:
         np.testing.assert_allclose(fd[c], C[c], rtol=0, atol=16 * EPS * np.abs(C[c]).max(),
                                    err_msg=c)
     qs = 0.5 * fd["rho"] * fd["V"] ** 2 * ac.S
@@ -419,7 +420,7 @@ def test_extra_terms_appear_exactly():
     CX = -C["CD"] * np.cos(a) + CL * np.sin(a) + 0.3 * x["qstar"]
     CZ = -C["CD"] * np.sin(a) - CL * np.cos(a)
     C.update(CX=CX, CZ=CZ, CD=-CX * np.cos(a) - CZ * np.sin(a), CL=CX * np.sin(a) - CZ * np.cos(a))
-    for c in sim.COEFFICIENTS:
+    for c in _aero.COEFFICIENTS:
         np.testing.assert_allclose(fd[c], C[c], rtol=0, atol=16 * EPS * np.abs(C[c]).max(),
                                    err_msg=c)
     assert fd.meta["extra_terms"] == [
@@ -443,7 +444,7 @@ def test_extra_term_validation():
     # a term is a pytree leaf: the model can be differentiated with respect to its value
     t = sim.extra_term("Cl", {"beta": 1}, 0.2)
     flow = {"alpha": jnp.asarray(0.05), "beta": jnp.asarray(0.03)}
-    g = jax.grad(lambda tt: sim.term_value(tt, flow))(t)
+    g = jax.grad(lambda tt: _terms.term_value(tt, flow))(t)
     assert float(g.value) == pytest.approx(0.03, rel=EPS)
 
 
@@ -462,7 +463,7 @@ def test_3211_timing_and_shape():
     # ramps centred on the switching times: half-way there, and steps outside the ramps
     rise = 0.2
     r = sim.multistep_3211(amplitude=A, start=start, unit=unit, rise=rise, duration=8.0, dt=dt)
-    at = sim.step_sequence(edges, list(edges), [A, -A, A, -A, 0.0], rise)
+    at = _manoeuvres.step_sequence(edges, list(edges), [A, -A, A, -A, 0.0], rise)
     np.testing.assert_allclose(at, [A / 2, 0.0, 0.0, 0.0, -A / 2], atol=1e-15)
     far = np.min(np.abs(t[:, None] - edges[None]), axis=1) > rise / 2
     np.testing.assert_array_equal(r.controls[far, 1], want[far])

@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from .._io import provenance
     from ..aircraft import load_aircraft
     from ..discover import DiscoverConfig, discover, read_model, write_report
+    from ..discover._workflow import default_outputs
     from ..flight import read_csv
 
     src = Path(args.flight)
@@ -80,6 +81,15 @@ def run(args: argparse.Namespace) -> int:
         if not outputs:
             raise AeroderivError("--outputs: no coefficient given")
     terms = read_model(args.terms) if args.terms else None
+    if terms is not None:
+        missing = [c for c in (outputs or terms) if c not in terms]
+        if missing:
+            raise AeroderivError(f"{args.terms}: no model for {', '.join(missing)} (--terms)")
+    elif outputs is None:
+        try:
+            outputs = default_outputs(flight)
+        except AeroderivError as e:
+            raise AeroderivError(f"{e} (--outputs)") from None
     if args.iterations < 1 or args.seeds < 1:
         raise AeroderivError("--iterations and --seeds must be positive")
     if not 0 < args.alpha < 1:
@@ -91,15 +101,16 @@ def run(args: argparse.Namespace) -> int:
     prov = provenance(config=cfg.to_dict(), inputs=[str(p) for p in inputs],
                       seeds={"network": cfg.seed})
     write_report(res, out, force=args.force, provenance=prov)
-    names = [e["name"] for e in res.effects]
+    effects, gap, notes = res.refit.effects, res.refit.gap, res.refit.notes
+    names = [e["name"] for e in effects]
     print(f"{src.name}: " + (f"named {', '.join(names)}" if names else "no effect missing"))
-    for e in res.effects:
+    for e in effects:
         print(f"  {e['sentence']} ({e['estimate']:.4g} +- {e['std_error']:.2g}, "
               f"t = {e['statistic']['t']:.1f})")
-    for k, g in res.gap.items():
+    for k, g in gap.items():
         b, a = (("diverged" if v is None else f"{v:.4g}") for v in (g["before"], g["after"]))
         print(f"  gap {k}: {b} -> {a}")
-    for n in res.notes:
+    for n in notes:
         print(f"  note: {n}")
     print(f"wrote {out}/report.json, report.md, model.json and the figures")
     return 0

@@ -1,4 +1,4 @@
-"""The tools the discovery workflow is compared with (benchmark baselines, issue 6 item 8).
+"""The tools the discovery workflow is compared with (benchmark baselines).
 
 * :func:`polynomial_library`: every monomial of the candidate channels up to a degree (the
   library an analyst hands to stepwise or sparse regression);

@@ -88,9 +88,9 @@ def flexible_fit(flight, inputs: Sequence[str], outputs: Sequence[str], *,
 
     layout, sizes = parse_arch(arch, len(inputs), len(outputs))
     if layout != "per_output":
-        raise AeroderivError(f"--arch {arch!r}: the flexible fit uses per_output:H1,H2,...")
+        raise AeroderivError(f"arch {arch!r}: the flexible fit uses per_output:H1,H2,...")
     if len(sizes) < 4 or sizes[1] == 1:
-        raise AeroderivError(f"--arch {arch!r}: use two hidden layers of several neurons "
+        raise AeroderivError(f"arch {arch!r}: use two hidden layers of several neurons "
                              "(a single-neuron bottleneck has rank-one Hessians)")
     if int(seeds) < 1 or int(iterations) < 1:
         raise AeroderivError("flexible fit: seeds and iterations must be positive")

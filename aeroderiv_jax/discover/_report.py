@@ -9,7 +9,7 @@ and a rename):
   network scores, configuration, provenance);
 * ``report.md``: the same for a reader;
 * ``model.json``: the baseline plus the effects found, per coefficient (readable by
-  ``--terms``);
+  :func:`read_model`, a starting model of ``discover(terms=...)``);
 * ``residuals.png`` (residual before and after, windows shaded), ``derivative_map.png`` (the
   network's PDM derivative against the channel that revealed each effect, with the baseline and
   the new model), ``simulation.png`` (states: measured, simulated before and after).
@@ -22,16 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import AeroderivError
 from .._io import read_json
-from ._terms import Term, _order_key, model_from_json, term_name
-from ._terms import term as _term
+from ..sim._terms import Term
+from ..sim._terms import term as _term
+from ._records import DiscoverResult
+from ._terms import Model, _order_key, model_from_json, term_name
 
 __all__ = ["read_model", "report_markdown", "figures", "write_report", "term_derivative"]
 
 
-def read_model(path) -> dict:
-    """A model from a ``model.json`` / ``--terms`` file."""
+def read_model(path) -> Model:
+    """A model from a ``model.json`` file (or a starting model in its format)."""
     p = Path(path)
     d = read_json(p, "terms")
     return model_from_json(d, source=str(p))
@@ -62,59 +63,61 @@ def _fmt(x, digits=4):
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}"
 
 
-def report_markdown(res, report: dict | None = None) -> str:
+def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
     """The Markdown report of a :class:`DiscoverResult`."""
     rep = report or res.report()
-    L = [f"# Model discrepancy: {res.flight_name}", ""]
+    effects, gap, notes = res.refit.effects, res.refit.gap, res.refit.notes
+    threshold, dis = res.naming.threshold, res.disagreement
+    L = [f"# Model discrepancy: {res.flight.name}", ""]
     L.append(f"Coefficients modelled: {', '.join(res.outputs)}; candidate channels: "
              f"{', '.join(res.channels)}.")
     L.append("")
     L.append("## Effects named")
     L.append("")
-    if not res.effects:
+    if not effects:
         L.append("No effect is missing: no candidate term passed the test "
-                 f"(|t| >= {res.threshold:.2f} and a lower cross-validation error).")
+                 f"(|t| >= {threshold:.2f} and a lower cross-validation error).")
     else:
         L.append("| name | estimate | std. error | t (threshold) | t if residuals were white |")
         L.append("|---|---|---|---|---|")
-        for e in res.effects:
+        for e in effects:
             s = e["statistic"]
             L.append(f"| {e['name']} | {_fmt(e['estimate'])} | {_fmt(e['std_error'], 2)} | "
                      f"{s['t']:.1f} ({s['threshold']:.2f}) | {s['t_white']:.1f} |")
         L.append("")
-        for e in res.effects:
+        for e in effects:
             L.append(f"- {e['sentence']}")
     L.append("")
     L.append("## Gap (RMS of measured minus model) before and after")
     L.append("")
     L.append("| channel | before | after | change |")
     L.append("|---|---|---|---|")
-    for k, g in res.gap.items():
+    for k, g in gap.items():
         if g["before"] is None or g["after"] is None:
             L.append(f"| {k} | {_fmt(g['before'])} | {_fmt(g['after'])} | diverged |")
             continue
         ch = (1 - g["after"] / g["before"]) if g["before"] > 0 else 0.0
         L.append(f"| {k} | {g['before']:.4g} | {g['after']:.4g} | {-100 * ch:+.0f}% |")
     L.append("")
-    for n in res.notes:
+    for n in notes:
         L.append(f"Note: {n}.")
-    if res.notes:
+    if notes:
         L.append("")
     L.append("## Where the baseline disagrees with the measurement")
     L.append("")
-    if res.windows:
+    if dis.windows:
         L.append("| channel | t start (s) | t end (s) | peak statistic |")
         L.append("|---|---|---|---|")
-        for w in res.windows:
+        for w in dis.windows:
             L.append(f"| {w['channel']} | {w['t_start']:.2f} | {w['t_end']:.2f} | {w['peak']:.3g} |")
     else:
         L.append("Nowhere beyond what the noise explains.")
     L.append("")
-    L.append(f"Windows after adding the effects: {len(res.windows_after)}.")
+    L.append(f"Windows after adding the effects: {len(dis.windows_after)}.")
     L.append("")
     L.append("Statistic per channel:")
     L.append("")
-    for k, v in res.window_info.items():
+    for k, v in dis.statistics.items():
         L.append(f"- {k}: {v['statistic']}; threshold {v['threshold']:.3g} at family-wise "
                  f"level {v['alpha']} over {v['window_s']:.2f} s windows "
                  f"(largest: before {_fmt(v['max_before'], 3)}, after {_fmt(v['max_after'], 3)}).")
@@ -122,12 +125,12 @@ def report_markdown(res, report: dict | None = None) -> str:
     L.append("## How a term is tested")
     L.append("")
     L.append(rep["threshold"]["statistic"] + "; the least-squares and GLS estimates must agree in "
-             f"sign. Threshold |t| >= {res.threshold:.2f} "
+             f"sign. Threshold |t| >= {threshold:.2f} "
              f"(max(t_min = {res.config.t_min}, Bonferroni at alpha = {res.config.alpha})).")
     L.append("")
     L.append("| coefficient | candidate | network score | t | t white | AR order | HAC lag | named |")
     L.append("|---|---|---|---|---|---|---|---|")
-    for c in res.candidates:
+    for c in res.naming.candidates:
         L.append(f"| {c['coefficient']} | {c['name']} | {c['score']:.2f} | {c['t']:.2f} | "
                  f"{c['t_white']:.2f} | {c['ar_order']} | {c['hac_lag']} | "
                  f"{'yes' if c['accepted'] else ''} |")
@@ -143,7 +146,7 @@ def _shade(ax, windows, channel, t):
             ax.axvspan(i0, i1, color="tab:red", alpha=0.15, lw=0)
 
 
-def figures(res) -> dict:
+def figures(res: DiscoverResult) -> dict:
     """matplotlib figures of a :class:`DiscoverResult`: {"residuals", "derivative_map",
     "simulation" (when simulated)}."""
     import matplotlib
@@ -153,12 +156,15 @@ def figures(res) -> dict:
 
     figs = {}
     n = len(res.outputs)
-    idx = np.arange(len(res.t))
+    t = res.flight.t
+    before, after = res.baseline, res.refit
+    windows = res.disagreement.windows
+    idx = np.arange(len(t))
     fig, axes = plt.subplots(n, 1, figsize=(10, 1.9 * n + 0.6), sharex=True, squeeze=False)
     for ax, c in zip(axes[:, 0], res.outputs):
-        _shade(ax, res.windows, c, res.t)
-        ax.plot(idx, res.residual_before[c], color="0.55", lw=0.7, label="baseline")
-        ax.plot(idx, res.residual_after[c], color="tab:blue", lw=0.7, label="with the effects")
+        _shade(ax, windows, c, t)
+        ax.plot(idx, before.fit.residuals[c], color="0.55", lw=0.7, label="baseline")
+        ax.plot(idx, after.fit.residuals[c], color="tab:blue", lw=0.7, label="with the effects")
         ax.set_ylabel(f"{c} residual")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[0, 0].set_title("Measured minus model (shaded: windows beyond the noise)")
@@ -166,20 +172,20 @@ def figures(res) -> dict:
     fig.tight_layout()
     figs["residuals"] = fig
 
-    ff = res.flexible
+    ff = res.naming.flexible
     chans = list(ff.inputs)
     data = {c: ff.X[:, i] for i, c in enumerate(chans)}
     panels = []
-    for e in res.effects:
+    for e in after.effects:
         tt = _term(e["factors"], e["kind"], e.get("knot"))
         facs = sorted(tt.channels, key=_order_key)
         panels.append((e["coefficient"], facs[0], facs[1] if len(facs) > 1 else facs[0],
                        term_name(e["coefficient"], tt)))
     if not panels:
         for c in res.outputs:
-            sc = res.scores[c]["pairs"]
-            if sc and len(sc[0]["pair"]) == 2:
-                panels.append((c, sc[0]["pair"][0], sc[0]["pair"][1], None))
+            sc = res.naming.proposals[c]
+            if sc and len(sc[0].pair) == 2:
+                panels.append((c, sc[0].pair[0], sc[0].pair[1], None))
                 break
     if panels:
         fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
@@ -188,9 +194,10 @@ def figures(res) -> dict:
             D = ff.jacobian[:, :, k, i].mean(axis=0)
             ax.scatter(data[vs_ch], D, s=3, color="0.5", alpha=0.5, label="network PDM")
             order = np.argsort(data[vs_ch])
-            for model, theta, lab, col in ((res.baseline, res.theta_before, "baseline", "k"),
-                                           (res.final, res.theta_after, "with the effect", "tab:red")):
-                dm = sum(th * term_derivative(t, d_ch, data) for t, th in zip(model[c], theta[c]))
+            for fit, lab, col in ((before.fit, "baseline", "k"),
+                                  (after.fit, "with the effect", "tab:red")):
+                dm = sum(th * term_derivative(u, d_ch, data)
+                         for u, th in zip(fit.model[c], fit.theta[c]))
                 ax.scatter(data[vs_ch][order], np.broadcast_to(dm, D.shape)[order], color=col, s=2,
                            label=lab)
             key = f"{c}_{term_name('X', Term(((d_ch, 1.0),))).split('_', 1)[1]}"
@@ -201,16 +208,16 @@ def figures(res) -> dict:
         fig.tight_layout()
         figs["derivative_map"] = fig
 
-    if res.simulation_before is not None:
-        states = list(res.simulation_before["simulated"])
+    if before.simulation is not None:
+        states = list(before.simulation["simulated"])
         fig, axes = plt.subplots(len(states), 1, figsize=(10, 1.7 * len(states) + 0.6), sharex=True,
                                  squeeze=False)
         for ax, s in zip(axes[:, 0], states):
-            _shade(ax, res.windows, s, res.t)
+            _shade(ax, windows, s, t)
             f = 180 / math.pi
-            ax.plot(idx, f * res.measured[s], color="k", lw=0.9, label="measured")
-            for sim, kw in ((res.simulation_before, dict(color="0.55", ls="--", label="baseline")),
-                            (res.simulation_after, dict(color="tab:red", label="with the effects"))):
+            ax.plot(idx, f * res.flight[s], color="k", lw=0.9, label="measured")
+            for sim, kw in ((before.simulation, dict(color="0.55", ls="--", label="baseline")),
+                            (after.simulation, dict(color="tab:red", label="with the effects"))):
                 x = np.where(np.isfinite(sim[s]), sim[s], np.nan)
                 ax.plot(idx, f * x, lw=0.8, **kw)
             ax.set_ylabel(f"{s} ({'deg/s' if s in ('p', 'q', 'r') else 'deg'})")
@@ -222,7 +229,8 @@ def figures(res) -> dict:
     return figs
 
 
-def write_report(res, out_dir, *, force: bool = False, provenance: dict | None = None) -> dict:
+def write_report(res: DiscoverResult, out_dir, *, force: bool = False,
+                 provenance: dict | None = None) -> dict:
     """Write report.json, report.md, model.json and the figures into ``out_dir``; returns
     {name: path}."""
     import matplotlib.pyplot as plt

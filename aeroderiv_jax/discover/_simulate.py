@@ -21,9 +21,11 @@ x forward, y right, z down and the aircraft's Ixz (the conventions of
 with the moments about the CG L, M, N = qbar S (l Cl, cbar Cm, l Cn) + r_arp x F_aero + thrust
 moments (0, engine_z (T_l + T_r), engine_y (T_l - T_r)), F_aero = qbar S (CX, CY, CZ), l the
 aircraft's lateral reference length, p* = p b/(2V), r* = r b/(2V), q* = q cbar/(2V) from the
-integrated rates. Classical RK4 (``substeps`` steps per sample interval) in a ``lax.scan``,
-the measured inputs linearly interpolated between samples; each segment starts from the
-measured state at its first sample.
+integrated rates, g the simulator's standard gravity. The integrator is the simulator's RK4
+step (:func:`aeroderiv_jax.sim.rk4_step`, ``substeps`` steps per sample interval) in a
+``lax.scan``, the measured inputs linearly interpolated between samples; each segment starts
+from the measured state at its first sample. The sensitivities d state / d theta are
+forward-mode derivatives through that scan (``jax.jacfwd``).
 """
 
 from __future__ import annotations
@@ -33,14 +35,16 @@ from collections.abc import Mapping, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
+from .._compile import CompileCache, signature
 from .._errors import AeroderivError
 from ..aircraft import Aircraft
-from ._terms import Term, evaluate_term
+from ..sim._eom import G0, rk4_step
+from ..sim._terms import Term, evaluate_term
 
 __all__ = ["STATES", "SIMULATION_INPUTS", "simulated_groups", "simulate_model", "state_sensitivity"]
 
-G0 = 9.80665
 STATES = ("alpha", "q", "theta", "beta", "p", "r", "phi")
 _LONG = ("alpha", "q", "theta")
 _LAT = ("beta", "p", "r", "phi")
@@ -161,23 +165,17 @@ def _make_run(aircraft: Aircraft, items, offs, names, lon, lat, substeps):
     state_cols = jnp.asarray([idx[c] for c in STATES])
 
     def run(theta, U, dts, reset):
-        h_frac = 1.0 / substeps
-
         def interval(s, inp):
             u0, u1, dt, rs, meas1 = inp
             Vdot = (u1[idx["V"]] - u0[idx["V"]]) / dt
-            h = dt * h_frac
+            h = dt / substeps
 
             def sub(s, j):
                 def f(frac, ss):
-                    a_ = (j + frac) * h_frac
+                    a_ = (j + frac) / substeps
                     return deriv(ss, u0 + a_ * (u1 - u0), Vdot, theta)
 
-                k1 = f(0.0, s)
-                k2 = f(0.5, s + 0.5 * h * k1)
-                k3 = f(0.5, s + 0.5 * h * k2)
-                k4 = f(1.0, s + h * k3)
-                return s + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4), None
+                return rk4_step(f, s, h), None
 
             s_new, _ = jax.lax.scan(sub, s, jnp.arange(substeps, dtype=U.dtype))
             s_new = jnp.where(rs, meas1, s_new)
@@ -193,26 +191,25 @@ def _make_run(aircraft: Aircraft, items, offs, names, lon, lat, substeps):
     return run
 
 
-_CACHE: dict = {}
+#: the compiled simulations, per aircraft, model structure, inputs, substeps and sensitivity
+_COMPILED = CompileCache(maxsize=32)
 
 
-def _compiled(aircraft, model, names, substeps, sens: bool):
+def _compiled(aircraft, model, names, substeps, sens: bool, args):
     items, offs, P = _structure(model)
     lon, lat = simulated_groups(model)
-    key = (aircraft, items, names, substeps, sens)
-    if key not in _CACHE:
+
+    def build():
         run = _make_run(aircraft, items, offs, names, lon, lat, substeps)
         if sens:  # states and their sensitivities in one compiled function
             def both(th, *a):
                 return jax.jacfwd(lambda x: (run(x, *a), run(x, *a)), has_aux=True)(th)
 
-            fn = jax.jit(both)
-        else:
-            fn = jax.jit(run)
-        if len(_CACHE) > 32:
-            _CACHE.clear()
-        _CACHE[key] = fn
-    return _CACHE[key], items, P
+            return jax.jit(both)
+        return jax.jit(run)
+
+    fn, _ = _COMPILED.get((aircraft, items, names, substeps, sens, signature(args)), build)
+    return fn, items, P
 
 
 def _flatten(items, theta: Mapping) -> np.ndarray:
@@ -242,8 +239,9 @@ def _prepare(flight, model, aircraft, theta, substeps):
     return model, names, U, dts, reset
 
 
-def simulate_model(flight, model: Mapping[str, Sequence[Term]], theta: Mapping, aircraft: Aircraft,
-                   *, substeps: int = 1, sensitivity: bool = False, check_finite: bool = True
+def simulate_model(flight, model: Mapping[str, Sequence[Term]],
+                   theta: Mapping[str, Float[Array, " terms"]], aircraft: Aircraft, *,
+                   substeps: int = 1, sensitivity: bool = False, check_finite: bool = True
                    ) -> dict:
     """Integrate the equations of motion (module docstring) with the model's coefficients.
 
@@ -257,9 +255,10 @@ def simulate_model(flight, model: Mapping[str, Sequence[Term]], theta: Mapping, 
     where it diverged).
     """
     model, names, U, dts, reset = _prepare(flight, model, aircraft, theta, substeps)
-    fn, items, _ = _compiled(aircraft, model, names, substeps, sensitivity)
+    args = (jnp.asarray(U), jnp.asarray(dts), jnp.asarray(reset))
+    fn, items, _ = _compiled(aircraft, model, names, substeps, sensitivity, args)
     th = _flatten(items, theta)
-    out_ = fn(jnp.asarray(th), jnp.asarray(U), jnp.asarray(dts), jnp.asarray(reset))
+    out_ = fn(jnp.asarray(th), *args)
     X = np.asarray(out_[1] if sensitivity else out_)
     lon, lat = simulated_groups(model)
     out = {c: X[:, i] for i, c in enumerate(STATES)}
@@ -272,8 +271,10 @@ def simulate_model(flight, model: Mapping[str, Sequence[Term]], theta: Mapping, 
     return out
 
 
-def state_sensitivity(flight, model: Mapping, theta: Mapping, aircraft: Aircraft, *,
-                      substeps: int = 1) -> tuple[np.ndarray, list[tuple[str, int]]]:
+def state_sensitivity(flight, model: Mapping[str, Sequence[Term]],
+                      theta: Mapping[str, Float[Array, " terms"]], aircraft: Aircraft, *,
+                      substeps: int = 1
+                      ) -> tuple[Float[np.ndarray, "samples 7 params"], list[tuple[str, int]]]:
     """d state / d theta along the simulation (forward-mode autodiff through the RK4 scan).
 
     Returns (samples, 7, n_params) and the (coefficient, term index) of each parameter column.

@@ -52,7 +52,7 @@ NOISE_CONDITIONS = ((0.02, 0.0), (0.05, 0.0), (0.02, 0.5), (0.05, 0.5))
 
 
 def _segment(name, t0, duration, dt, inputs):
-    from ..sim import Manoeuvre, step_sequence
+    from ..sim._manoeuvres import Manoeuvre, step_sequence
 
     n = int(round(duration / dt)) + 1
     t = t0 + dt * np.arange(n)

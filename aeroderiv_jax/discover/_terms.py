@@ -1,42 +1,31 @@
-"""Model terms of the discovery workflow: products of powers of channels, and slope breaks.
+"""Models of the discovery workflow: coefficients as sums of :class:`~aeroderiv_jax.sim.Term`.
 
-A coefficient model is ``C = sum_k theta_k phi_k(x)`` over a list of :class:`Term` (the same
-definitions as the simulator's extra terms, :mod:`aeroderiv_jax.sim._aero`):
-
-* ``kind="term"``: ``phi(x) = prod_i x_i ** n_i`` for ``factors = {channel: n_i}``; no factors
-  is the constant; ``{"beta": 1}`` is the linear term of the paper's Eqs. 1-3, so ``theta`` is
-  the derivative Cl_beta; ``{"beta": 1, "alpha": 1}`` is a cross term (the derivative Cl_beta
-  changes with alpha by ``theta`` per rad);
-* ``kind="break"``: for each channel named in ``knot``, the hinge ``h(x) = sign(x) max(|x| -
-  knot, 0)`` replaces x (to the factor's power), the other factors enter as plain powers. With
-  ``factors={"da": 1}, knot={"da": 0.05}`` the slope dC/d da changes by ``theta`` wherever
-  |da| > 0.05 rad (a control effectiveness that falls or rises beyond a deflection).
-
-Channels are named as in the CSV vocabulary (alpha, beta, pstar, qstar, rstar, da, de, dr, ...);
-angles in rad, alpha absolute (not relative to trim).
-
-A *model* is a dict ``{coefficient: [Term, ...]}``; its JSON form (``model.json``, the
-``--terms`` file) is ``{"coefficients": {"Cl": {"terms": [{"kind": "term", "factors":
-{"beta": 1}, "estimate": -0.11, "std_error": 0.001}, ...]}}}``; estimates are optional in a
-``--terms`` file (every term is refitted).
+A coefficient model is ``C = sum_k theta_k phi_k(x)`` over a list of terms, the simulator's one
+Term type (:mod:`aeroderiv_jax.sim._terms`: products of powers of channels and slope breaks;
+here with positive powers). A *model* is a dict ``{coefficient: [Term, ...]}``; its JSON form
+(``model.json``, the ``terms`` file of :func:`aeroderiv_jax.discover.read_model`) is
+``{"coefficients": {"Cl": {"terms": [{"kind": "term", "factors": {"beta": 1}, "estimate":
+-0.11, "std_error": 0.001}, ...]}}}``; estimates are optional in a starting model (every term
+is refitted). This module names terms (``Cl_beta_alpha``), says them in a sentence, builds the
+linear baseline and the design matrix.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from jaxtyping import Array, Float
 
 from .._errors import AeroderivError
 from .._keys import short_channel
+from ..sim._terms import Term, _num, evaluate_term, term
+
+#: a coefficient model: {coefficient: [Term, ...]}
+Model = dict[str, list[Term]]
 
 __all__ = [
-    "Term",
-    "term",
-    "hinge",
-    "evaluate_term",
     "design_matrix",
     "term_name",
     "term_sentence",
@@ -85,105 +74,8 @@ def _order_key(ch: str):
     return (_NAME_ORDER.index(ch) if ch in _NAME_ORDER else len(_NAME_ORDER), ch)
 
 
-@dataclasses.dataclass(frozen=True)
-class Term:
-    """One term of a coefficient model (module docstring). ``factors`` and ``knot`` are sorted
-    tuples of (channel, number) so that equal terms compare and hash equal."""
-
-    factors: tuple = ()
-    kind: str = "term"
-    knot: tuple = ()
-
-    @property
-    def factor_dict(self) -> dict:
-        return dict(self.factors)
-
-    @property
-    def knot_dict(self) -> dict:
-        return dict(self.knot)
-
-    @property
-    def channels(self) -> tuple[str, ...]:
-        return tuple(c for c, _ in self.factors)
-
-    @property
-    def degree(self) -> float:
-        return float(sum(n for _, n in self.factors))
-
-    @property
-    def is_constant(self) -> bool:
-        return not self.factors
-
-    @property
-    def is_linear(self) -> bool:
-        return self.kind == "term" and len(self.factors) == 1 and self.factors[0][1] == 1
-
-    def to_dict(self) -> dict:
-        d = {"kind": self.kind, "factors": {c: _num(n) for c, n in self.factors}}
-        if self.kind == "break":
-            d["knot"] = {c: float(k) for c, k in self.knot}
-        return d
-
-
-def _num(n):
-    return int(n) if float(n).is_integer() else float(n)
-
-
-def term(factors: Mapping | None = None, kind: str = "term", knot: Mapping | None = None, *,
-         source: str = "term") -> Term:
-    """Validated :class:`Term`."""
-    if kind not in ("term", "break"):
-        raise AeroderivError(f"{source}: kind {kind!r} must be 'term' or 'break'")
-    if factors is not None and not isinstance(factors, Mapping):
-        raise AeroderivError(f"{source}: factors must be an object {{channel: power}}")
-    factors = dict(factors or {})
-    knot = dict(knot or {})
-    for ch, n in factors.items():
-        if not isinstance(ch, str) or not ch:
-            raise AeroderivError(f"{source}: factor channel {ch!r} must be a channel name")
-        if isinstance(n, bool) or not isinstance(n, (int, float)) or not math.isfinite(n) or n <= 0:
-            raise AeroderivError(f"{source}: power of {ch!r} must be a positive number, got {n!r}")
-    if kind == "break":
-        if not knot:
-            raise AeroderivError(f"{source}: a 'break' term needs a knot, e.g. {{\"da\": 0.05}}")
-        for ch, k in knot.items():
-            if ch not in factors:
-                raise AeroderivError(f"{source}: knot channel {ch!r} is not among the factors")
-            if isinstance(k, bool) or not isinstance(k, (int, float)) or not (math.isfinite(k) and k >= 0):
-                raise AeroderivError(f"{source}: knot of {ch!r} must be a number >= 0, got {k!r}")
-    elif knot:
-        raise AeroderivError(f"{source}: a knot is only allowed for kind 'break'")
-    return Term(tuple(sorted((str(c), float(n)) for c, n in factors.items())), kind,
-                tuple(sorted((str(c), float(k)) for c, k in knot.items())))
-
-
-def hinge(x, knot: float, xp=np):
-    """``sign(x) max(|x| - knot, 0)``: the variable of a slope that changes beyond |x| = knot."""
-    return xp.sign(x) * xp.maximum(xp.abs(x) - knot, 0.0)
-
-
-def evaluate_term(t: Term, channels: Mapping, xp=np):
-    """phi(x) of one term for channel arrays ``channels`` (numpy by default; ``xp=jax.numpy``
-    inside traced code). The constant is an array of ones shaped like any channel."""
-    knot = t.knot_dict
-    ref = None
-    out = None
-    for ch, n in t.factors:
-        if ch not in channels:
-            raise AeroderivError(f"term {term_name('C', t)}: no channel {ch!r} in the data")
-        x = channels[ch]
-        ref = x
-        if ch in knot:
-            x = hinge(x, knot[ch], xp)
-        v = x if n == 1.0 else x**n
-        out = v if out is None else out * v
-    if out is None:
-        ref = next(iter(channels.values())) if ref is None else ref
-        return xp.ones_like(xp.asarray(ref, dtype=float))
-    return out
-
-
-def design_matrix(terms: Sequence[Term], channels: Mapping) -> np.ndarray:
+def design_matrix(terms: Sequence[Term], channels: Mapping[str, Float[Array, " samples"]]
+                  ) -> Float[np.ndarray, "samples terms"]:
     """Samples x len(terms) matrix of the terms' phi(x) (numpy)."""
     if not terms:
         n = len(next(iter(channels.values())))
@@ -249,7 +141,7 @@ def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | No
             f"by {estimate:+.4g} per unit {per}.")
 
 
-def linear_baseline(outputs: Sequence[str], available: Sequence[str]) -> dict:
+def linear_baseline(outputs: Sequence[str], available: Sequence[str]) -> Model:
     """The default model: Eqs. 1-3 for CY, Cl, Cn and CL(alpha), Cm(alpha, q*, de), each with a
     constant, restricted to the channels ``available``; other outputs get a constant and the
     lateral regressors."""
@@ -288,7 +180,7 @@ def model_to_json(model: Mapping, estimates: Mapping | None = None,
     return {"coefficients": out}
 
 
-def model_from_json(d, *, source: str = "terms") -> dict:
+def model_from_json(d, *, source: str = "terms") -> Model:
     """A model from its JSON form (``{"coefficients": {C: {"terms": [...]}}}``, or the shorter
     ``{C: [term, ...]}``)."""
     if not isinstance(d, Mapping):

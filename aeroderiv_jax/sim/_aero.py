@@ -23,15 +23,10 @@ in alpha, q*, de) from a dict of derivative keys (``"Cl_p"``, ``"CL_alpha"`` ...
 :mod:`aeroderiv_jax._keys`). Angle-of-attack terms use the ABSOLUTE alpha (CL = CL_0 +
 CL_alpha alpha), not alpha relative to trim.
 
-Extra terms (:class:`ExtraTerm`) hide effects that the linear model lacks, for the discovery
-workflow. Two kinds, added to one coefficient:
-
-* ``kind="term"``: ``value * prod_i x_i ** n_i`` (a product of powers of named channels, e.g.
-  ``{"beta": 1, "alpha": 1}`` for a beta-alpha cross term; empty factors add a constant);
-* ``kind="break"``: a slope change beyond a knot, ``value * sign(x) * max(|x| - knot, 0)`` for each
-  channel named in ``knot`` (its power in ``factors`` is applied to this hinge), times the plain
-  powers of the other factors. With ``factors={"da": 1}, knot={"da": 0.05}`` the slope dC/d da
-  changes by ``value`` wherever |da| > 0.05 rad.
+Extra terms (:class:`~aeroderiv_jax.sim._terms.ExtraTerm`: a :class:`~aeroderiv_jax.sim._terms.Term`
+placed in one coefficient with a value) hide effects that the linear model lacks, for the
+discovery workflow: a product of powers of channels, or a slope change beyond a knot
+(:mod:`._terms`).
 
 The models are JAX pytrees whose numbers (derivatives, term values) are leaves, so a jitted
 simulation is compiled once for all values, and they can be differentiated with respect to them.
@@ -42,7 +37,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 
 import jax
@@ -51,6 +46,7 @@ import numpy as np
 
 from .._errors import AeroderivError
 from .._keys import derivative_key, short_channel
+from ._terms import parse_extra_terms, term_value
 
 __all__ = [
     "AeroModel",
@@ -59,16 +55,12 @@ __all__ = [
     "COEFFICIENTS",
     "LINEAR_COEFS",
     "MATRIX_CHANNELS",
-    "ExtraTerm",
     "LinearAero",
     "AugmentedAero",
     "linear_model",
     "attas_aero",
-    "extra_term",
-    "parse_extra_terms",
     "with_extra_terms",
     "body_coefficients",
-    "term_value",
 ]
 
 AeroModel = Callable[[dict, dict], dict]
@@ -179,109 +171,6 @@ class LinearAero:
 def _cell(key: str) -> tuple[int, int]:
     coef, ch = _split_key(key)
     return LINEAR_COEFS.index(coef), MATRIX_CHANNELS.index("1" if ch is None else ch)
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class ExtraTerm:
-    """One hidden aerodynamic term added to ``coefficient`` (see the module docstring).
-
-    ``factors`` and ``knot`` are tuples of (channel, number) pairs (static); ``value`` is the
-    pytree leaf. Build it with :func:`extra_term` or :func:`parse_extra_terms`.
-    """
-
-    value: float
-    coefficient: str = dataclasses.field(default="Cl", metadata=dict(static=True))
-    kind: str = dataclasses.field(default="term", metadata=dict(static=True))
-    factors: tuple = dataclasses.field(default=(), metadata=dict(static=True))
-    knot: tuple = dataclasses.field(default=(), metadata=dict(static=True))
-
-    def to_dict(self) -> dict:
-        d = {"coefficient": self.coefficient, "kind": self.kind,
-             "factors": dict(self.factors), "value": float(self.value)}
-        if self.kind == "break":
-            d["knot"] = dict(self.knot)
-        return d
-
-
-def extra_term(coefficient: str, factors: Mapping | None = None, value: float = 0.0,
-               kind: str = "term", knot: Mapping | None = None, *, source: str = "extra term"
-               ) -> ExtraTerm:
-    """Validated :class:`ExtraTerm` (see the module docstring for the two kinds)."""
-    if coefficient not in COEFFICIENTS:
-        raise AeroderivError(
-            f"{source}: coefficient {coefficient!r} is not one of {', '.join(COEFFICIENTS)}"
-        )
-    if kind not in ("term", "break"):
-        raise AeroderivError(f"{source}: kind {kind!r} must be 'term' or 'break'")
-    factors = dict(factors or {})
-    knot = dict(knot or {})
-    for ch, n in factors.items():
-        if ch not in AERO_CHANNELS:
-            raise AeroderivError(
-                f"{source}: factor channel {ch!r} is not one of {', '.join(AERO_CHANNELS)}"
-            )
-        if isinstance(n, bool) or not isinstance(n, numbers.Real) or not math.isfinite(n):
-            raise AeroderivError(f"{source}: power of {ch!r} must be a finite number, got {n!r}")
-    if kind == "break":
-        if not knot:
-            raise AeroderivError(f"{source}: a 'break' term needs a knot, e.g. {{\"da\": 0.05}}")
-        for ch, k in knot.items():
-            if ch not in factors:
-                raise AeroderivError(f"{source}: knot channel {ch!r} is not among the factors")
-            if isinstance(k, bool) or not isinstance(k, numbers.Real) or not k >= 0:
-                raise AeroderivError(f"{source}: knot of {ch!r} must be a number >= 0, got {k!r}")
-    elif knot:
-        raise AeroderivError(f"{source}: a knot is only allowed for kind 'break'")
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise AeroderivError(f"{source}: value must be a finite number, got {value!r}")
-    return ExtraTerm(
-        value=float(value), coefficient=coefficient, kind=kind,
-        factors=tuple(sorted((str(c), float(n)) for c, n in factors.items())),
-        knot=tuple(sorted((str(c), float(k)) for c, k in knot.items())),
-    )
-
-
-def parse_extra_terms(terms, *, source: str = "extra terms") -> tuple[ExtraTerm, ...]:
-    """Terms from JSON-like data: a list of dicts (or ``{"terms": [...]}``), or ExtraTerms."""
-    if terms is None:
-        return ()
-    if isinstance(terms, Mapping):
-        if "terms" not in terms:
-            raise AeroderivError(f"{source}: expected a list of terms or {{\"terms\": [...]}}")
-        terms = terms["terms"]
-    if isinstance(terms, (str, bytes)) or not isinstance(terms, Sequence):
-        raise AeroderivError(f"{source}: expected a list of terms")
-    out = []
-    allowed = {"coefficient", "kind", "factors", "value", "knot"}
-    for i, t in enumerate(terms):
-        where = f"{source}: term {i}"
-        if isinstance(t, ExtraTerm):
-            out.append(t)
-            continue
-        if not isinstance(t, Mapping):
-            raise AeroderivError(f"{where}: expected an object")
-        unknown = sorted(set(t) - allowed)
-        if unknown:
-            raise AeroderivError(f"{where}: unknown field(s) {', '.join(unknown)}")
-        for need in ("coefficient", "value"):
-            if need not in t:
-                raise AeroderivError(f"{where}: missing field {need!r}")
-        out.append(extra_term(t["coefficient"], t.get("factors"), t["value"],
-                              t.get("kind", "term"), t.get("knot"), source=where))
-    return tuple(out)
-
-
-def term_value(term: ExtraTerm, x: Mapping):
-    """The increment one extra term adds to its coefficient, for channel values ``x``."""
-    knot = dict(term.knot)
-    v = term.value
-    for ch, n in term.factors:
-        xc = x[ch]
-        if ch in knot:
-            xc = jnp.sign(xc) * jnp.maximum(jnp.abs(xc) - knot[ch], 0.0)
-        v = v * (xc if n == 1.0 else xc**n)
-    return v * jnp.ones_like(x["alpha"])
 
 
 @jax.tree_util.register_dataclass

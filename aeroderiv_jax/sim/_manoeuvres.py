@@ -6,11 +6,12 @@ thrust). Each input is a sequence of plateaus joined by linear ramps of duration
 centred on the switching times (``rise=0``: ideal steps); a plateau of duration d lasts from one
 switching time to the next.
 
-Defaults were measured on the ATTAS records the paper uses (/work/shared/data/attas):
+Defaults were measured on the ATTAS records the paper uses (the fAttas* files of the ATTAS data
+set, ``$AERODERIV_ATTAS_DIR``):
 
 * fAttasElv1: elevator multistep starting at 5.7 s, steps of about 2.3 deg (first step nose-up,
   negative de) lasting 2, 2, 1, 1 s, ramps of about 0.25 s. The generator gives the 3-2-1-1
-  form the issue asks for (unit 1 s, 7 s in all);
+  form of the paper's input (unit 1 s, 7 s in all);
 * fAttasAil1: bank-to-bank aileron input at 5.7 s, +11 deg for 1.15 s, -11 deg for 2.3 s, +11 deg
   for 1.15 s (measured 10.5, -12.0, 11.3 deg and 1.2, 2.3, 1.0 s), ramps of about 0.2 s;
 * fAttasRud1: rudder doublet at 6.1 s, -3.5 deg for 0.95 s, 0.5 s at trim, +3.5 deg for 0.95 s
