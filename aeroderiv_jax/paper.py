@@ -1,6 +1,6 @@
 """Values printed in the paper (DOI 10.2514/1.46053), for comparison only, never as results.
 
-Only what the project's issues and notes quote is here; an entry that the printed tables have but
+Only the values the project compares with are here; an entry that the printed tables have but
 that we do not hold is simply absent (the comparison columns then say so). Keys follow
 :mod:`aeroderiv_jax._keys`. RSTD in percent.
 """

@@ -59,10 +59,9 @@ def run(args) -> int:
     from ..reproduce import (
         MIN_NOISE_DRAWS,
         ReproduceConfig,
-        other_chain,
+        reproduction_flights,
         run_reproduction,
-        twin_flights,
-        twin_noise_floor,
+        twin_check_counts,
         write_reproduction,
     )
 
@@ -75,6 +74,7 @@ def run(args) -> int:
         raise AeroderivError(f"--compare-seeds {args.compare_seeds}: must be >= 0")
     if args.noise_draws != 0 and args.noise_draws < MIN_NOISE_DRAWS:
         raise AeroderivError(f"--noise-draws {args.noise_draws}: must be 0 (skip) or at least {MIN_NOISE_DRAWS}")
+    attas = None
     if args.attas:
         from ..flight._readers import attas_dir
 
@@ -82,52 +82,26 @@ def run(args) -> int:
     out = Path(args.output) if args.output else _fresh_default()
     out = prepare_output_dir(out, force=args.force)
     t0 = time.perf_counter()
-    inputs = []
-    if args.attas:
-        from ..flight import load_paper_flight
-        from ..flight._readers import PAPER_FILES
-
-        d = attas
-        inputs = [d / f for f in PAPER_FILES]
-        print(f"reading the ATTAS records in {d} ({args.chain} preprocessing chain)")
-        flight, truth, real, exact, floor = load_paper_flight(d, chain=args.chain), None, True, None, None
-        other = load_paper_flight(d, chain=other_chain(args.chain))
-    else:
-        print(f"simulating the ATTAS twin (seed {args.sim_seed}) through the raw-sensor path "
-              f"({args.chain} preprocessing chain)")
-        tw = twin_flights(args.sim_seed, chain=args.chain)
-        flight, truth, exact, other = tw["flight"], tw["truth"], tw["exact"], tw["other"]
-        real, floor = False, None
-        if args.noise_draws:
-            print(f"noise floor: the EEM on {args.noise_draws} other noise draws of the twin")
-            floor = twin_noise_floor(args.noise_draws, first_seed=args.sim_seed + 1)
+    fl = reproduction_flights(attas, chain=args.chain, sim_seed=args.sim_seed, noise_draws=args.noise_draws)
     config = ReproduceConfig(
         seeds=args.seeds, seed=args.seed, iterations=args.iterations,
         table1_iterations=args.table1_iterations, joint=not args.no_joint, chain=args.chain,
-        compare_seeds=min(args.compare_seeds, args.seeds), noise_draws=0 if real else args.noise_draws,
+        compare_seeds=min(args.compare_seeds, args.seeds), noise_draws=0 if fl.real else args.noise_draws,
     )
-    rep = run_reproduction(flight, config, truth=truth, exact_flight=exact, other_flight=other,
-                           noise_floor=floor)
+    rep = run_reproduction(fl.flight, config, truth=fl.truth, exact_flight=fl.exact, other_flight=fl.other,
+                           noise_floor=fl.noise_floor)
     prov = provenance(config=config.to_dict() | {"attas": args.attas, "sim_seed": args.sim_seed},
-                      inputs=inputs, seeds=list(range(args.seeds)))
-    summary = write_reproduction(rep, out, real=real, provenance=prov, aircraft=ATTAS)
-    acc = summary["acceptance"]
+                      inputs=fl.inputs, seeds=list(range(args.seeds)))
+    summary = write_reproduction(rep, out, real=fl.real, provenance=prov, aircraft=ATTAS)
+    checks = summary["paper_checks"]
     elapsed = time.perf_counter() - t0
     print((out / "table2.md").read_text())
     if rep.table1:
         print((out / "table1.md").read_text())
-    print(f"acceptance: {acc['n_checks'] - acc['n_failed']}/{acc['n_checks']} checks pass"
-          + ("" if acc["passed"] else " (see report.md)"))
-    if not real:  # the twin: which chain and which criterion fail, at a glance
-        groups = {}
-        for c in acc["checks"]:
-            if not c["check"].startswith("PDM ("):
-                continue
-            label = c["check"][5:c["check"].index(")")]
-            crit = "noise bound" if c["check"].endswith("noise bound") else "1%"
-            ok, n = groups.get((label, crit), (0, 0))
-            groups[label, crit] = (ok + c["ok"], n + 1)
-        for (label, crit), (ok, n) in groups.items():
+    print(f"paper checks: {checks['n_checks'] - checks['n_failed']}/{checks['n_checks']} pass"
+          + ("" if checks["passed"] else " (see report.md)"))
+    if not fl.real:  # the twin: which chain and which criterion fail, at a glance
+        for (label, crit), (ok, n) in twin_check_counts(checks).items():
             print(f"  PDM ({label}): {ok}/{n} within {'1% of the truth' if crit == '1%' else '1% or the noise bound'}")
     print(f"wrote {len(summary['files'])} files to {out}/")
     print(f"reproduce finished in {elapsed:.1f} s")

@@ -1,124 +1,21 @@
-"""Figures of the paper (Figs. 2-13) and of Table 1, as matplotlib Figures.
+"""Figure helpers shared by the package's figures (matplotlib Figures, no pyplot).
 
-Built on ``matplotlib.figure.Figure`` directly (no pyplot, no global backend switch), so they
-work headless and in notebooks alike; :func:`aeroderiv_jax._io.atomic_savefig` writes them.
+Built on ``matplotlib.figure.Figure`` directly (no pyplot, no global backend switch), so the
+figures work headless and in notebooks alike; :func:`aeroderiv_jax._io.atomic_savefig` writes
+them. The figures themselves live with their feature (``reproduce``, ``explore``, ``study``,
+``discover``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-
-import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = [
-    "fig_measured_vs_predicted",
-    "fig_derivative_history",
-    "fig_derivatives_over_data",
-    "fig_reconstruction",
-    "fig_cost_history",
-]
+__all__ = ["stacked_axes"]
 
 
-def _axes(n: int, *, width=9.0, height=2.3, sharex=True):
+def stacked_axes(n: int, *, width: float = 9.0, height: float = 2.3, sharex: bool = True):
+    """A Figure of ``n`` axes stacked in one column (``height`` inches each, shared x axis by
+    default) and the axes as a 1-d array: the layout of every time-history figure."""
     fig = Figure(figsize=(width, height * n + 0.6), layout="constrained")
     axs = fig.subplots(n, 1, sharex=sharex, squeeze=False)[:, 0]
     return fig, axs
-
-
-def fig_measured_vs_predicted(t, Y, Yhat, names: Sequence[str], *, title="Measured and network-predicted coefficients"):
-    """Figs. 2-3: measured coefficient against the trained network's output over time."""
-    fig, axs = _axes(len(names))
-    for i, (ax, n) in enumerate(zip(axs, names)):
-        ax.plot(t, Y[:, i], color="0.3", lw=1.0, label="measured")
-        ax.plot(t, Yhat[:, i], color="C3", lw=1.0, ls="--", label="network")
-        ax.set_ylabel(n)
-        ax.grid(alpha=0.3)
-    axs[0].legend(loc="upper right", ncol=2, fontsize=8)
-    axs[0].set_title(title)
-    axs[-1].set_xlabel("sample time (s, records joined)")
-    return fig
-
-
-def fig_derivative_history(iters, values, keys: Sequence[str], *, ylabel="derivative",
-                           title="Derivatives against training iterations", mark=None):
-    """Figs. 4-5: a derivative statistic (RMS or AVG over samples) at each kept iterate.
-
-    ``values`` is (n_iters, n_keys) or (n_seeds, n_iters, n_keys); seeds are drawn thin.
-    """
-    v = np.asarray(values)
-    if v.ndim == 2:
-        v = v[None]
-    n = len(keys)
-    fig, axs = _axes(n, height=1.5)
-    for j, (ax, k) in enumerate(zip(axs, keys)):
-        for s in range(v.shape[0]):
-            ax.plot(iters, v[s, :, j], lw=0.9, alpha=0.8, color=f"C{s % 10}")
-        if mark is not None:
-            ax.axvline(mark, color="k", lw=0.8, ls=":")
-        ax.set_ylabel(k, fontsize=8)
-        ax.grid(alpha=0.3)
-    axs[0].set_title(title + (f" (dotted: iteration {mark})" if mark is not None else ""))
-    axs[-1].set_xlabel("iteration")
-    axs[-1].set_xscale("symlog", linthresh=10)
-    return fig
-
-
-def fig_derivatives_over_data(t, D, keys: Sequence[str], *, reference: Mapping | None = None,
-                              title="PDM derivatives at every sample"):
-    """Figs. 6-7: each derivative over the samples, with a reference value (e.g. EEM) dashed."""
-    D = np.asarray(D)
-    fig, axs = _axes(len(keys), height=1.4)
-    for j, (ax, k) in enumerate(zip(axs, keys)):
-        ax.plot(t, D[:, j], lw=0.8, color="C0", label="PDM")
-        if reference and k in reference and reference[k] is not None:
-            ax.axhline(reference[k], color="C1", ls="--", lw=1.0, label="EEM")
-        ax.set_ylabel(k, fontsize=8)
-        ax.grid(alpha=0.3)
-    axs[0].legend(loc="upper right", ncol=2, fontsize=8)
-    axs[0].set_title(title)
-    axs[-1].set_xlabel("sample time (s, records joined)")
-    return fig
-
-
-def fig_reconstruction(t, Y, Y_pdm, Y_eem, names: Sequence[str],
-                       title="Coefficients reconstructed from the derivatives"):
-    """Figs. 8-13: measured coefficients against those rebuilt from PDM and from EEM estimates."""
-    fig = Figure(figsize=(11, 2.4 * len(names) + 0.6), layout="constrained")
-    axs = fig.subplots(len(names), 2, squeeze=False, gridspec_kw=dict(width_ratios=[3, 1]))
-    for i, n in enumerate(names):
-        ax, sc = axs[i]
-        ax.plot(t, Y[:, i], color="0.3", lw=1.0, label="measured")
-        ax.plot(t, Y_pdm[:, i], color="C0", lw=0.9, ls="--", label="PDM")
-        ax.plot(t, Y_eem[:, i], color="C1", lw=0.9, ls=":", label="EEM")
-        ax.set_ylabel(n)
-        ax.grid(alpha=0.3)
-        lo, hi = float(np.min(Y[:, i])), float(np.max(Y[:, i]))
-        sc.plot(Y_eem[:, i], Y_pdm[:, i], ".", ms=1.5, color="C2")
-        sc.plot([lo, hi], [lo, hi], "k-", lw=0.6)
-        sc.set_xlabel(f"{n} from EEM", fontsize=8)
-        sc.set_ylabel(f"{n} from PDM", fontsize=8)
-        sc.grid(alpha=0.3)
-    axs[0, 0].legend(loc="upper right", ncol=3, fontsize=8)
-    axs[0, 0].set_title(title)
-    axs[-1, 0].set_xlabel("sample time (s, records joined)")
-    return fig
-
-
-def fig_cost_history(histories: Mapping[str, np.ndarray], *, checkpoints=(1, 500, 5000, 15000),
-                     title="Training cost (Eq. 15, summed over outputs)"):
-    """Table 1 as a picture: cost against iteration for each method, checkpoints marked."""
-    fig = Figure(figsize=(7, 4), layout="constrained")
-    ax = fig.subplots()
-    for name, h in histories.items():
-        h = np.asarray(h)
-        it = np.arange(h.shape[-1])
-        ax.loglog(np.maximum(it, 1), h, label=name, lw=1.1)
-    for c in checkpoints:
-        ax.axvline(c, color="0.7", lw=0.6, ls=":")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("cost E(w)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend()
-    ax.set_title(title)
-    return fig

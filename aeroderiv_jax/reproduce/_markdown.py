@@ -1,0 +1,175 @@
+"""The reproduction in Markdown: Table 1, Table 2 (table2.md) and the report (report.md)."""
+
+from __future__ import annotations
+
+from ..report import table2_markdown
+from ._checks import PAPER, lateral_big
+from ._config import TABLE1_CHECKPOINTS, Reproduction, other_chain
+from ._noise import noise_sigmas
+
+__all__ = ["table1_markdown", "table2_body", "table2_page", "chain_sentence", "report_markdown"]
+
+def table2_body(rep: Reproduction, *, real: bool) -> str:
+    """Table 2 in the paper's layout: PDM, delta, EEM (and the twin's truth), beside the printed
+    values on the real records."""
+    tabs = {k: v for k, v in rep.table2.items() if k in ("PDM", "delta", "EEM", "truth")}
+    return table2_markdown(tabs, paper=PAPER if real else None)
+
+
+def table2_page(rep: Reproduction, *, real: bool, aircraft=None) -> str:
+    """table2.md: what was fitted, on which data and chain, then :func:`table2_body`."""
+    lref = aircraft.lateral_ref_length if aircraft is not None else None
+    head = [
+        "# Table 2: lateral-directional derivatives (AVG, RSTD %)",
+        "",
+        f"Flight: {rep.flight_name}, {rep.X.shape[0]} samples. PDM and delta: {rep.config.seeds} seeds x "
+        f"{rep.config.iterations} SCG iterations, one 5-1-13-1 network per coefficient, pooled over seeds "
+        "and samples. EEM: least squares with Cramer-Rao bounds.",
+        chain_sentence(rep.config.chain, real),
+    ]
+    if lref:
+        head.append(f"Cl and Cn are referred to {lref} m; p = p b/(2V), r = r b/(2V) with b = {aircraft.span} m.")
+    return "\n".join(head) + "\n\n" + table2_body(rep, real=real) + "\n"
+
+
+def table1_markdown(table1: dict) -> str:
+    lines = [
+        "# Table 1: training cost (Eq. 15 on the [-0.9, 0.9] scale, summed over the CY, Cl, Cn networks)",
+        "",
+        "| iteration | gradient descent | SCG | GD / SCG |",
+        "|---:|---:|---:|---:|",
+    ]
+    for c in TABLE1_CHECKPOINTS:
+        g, s = table1["GD"].get(str(c)), table1["SCG"].get(str(c))
+        if g is None and s is None:
+            continue
+        ratio = f"{g / s:.1f}" if g and s else "-"
+        fmt = lambda v: "-" if v is None else f"{v:.4e}"  # noqa: E731
+        lines.append(f"| {c} | {fmt(g)} | {fmt(s)} | {ratio} |")
+    lines += [
+        "",
+        f"GD: {table1.get('GD_status', '')}; SCG: {table1.get('SCG_status', '')}.",
+        "The paper prints absolute costs down to 3.4e-7, which these noisy records cannot give with",
+        "Eq. 15 on this scale (a faithful run levels off near 3e-5 for Cl, 1.6e-4 for CY and 4.4e-4",
+        "for Cn); compare the shape: SCG far below gradient descent at every checkpoint.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def chain_sentence(chain: str, real: bool) -> str:
+    if chain == "paper":
+        return "Coefficients through the paper's preprocessing chain."
+    return ("Coefficients through the matched preprocessing chain (every signal smoothed alike), not the "
+            "paper's" + (": the printed values came from the paper's chain, so the comparison with them is "
+                         "not expected to hold to 0.5%." if real else "."))
+
+
+
+def _chains_markdown(rep: Reproduction) -> list[str]:
+    """The derivatives through the two preprocessing chains, side by side."""
+    chain, alt = rep.config.chain, other_chain(rep.config.chain)
+    t2 = rep.table2
+    if f"EEM_{alt}_chain" not in t2:
+        return []
+    has_pdm = f"PDM_{alt}_chain" in t2
+    n_alt = min(rep.config.compare_seeds, rep.config.seeds)
+    lines = [
+        "## Preprocessing chain",
+        "",
+        f"The same records through the {alt!r} chain" + (f" (PDM: {n_alt} seed(s))" if has_pdm else "")
+        + ". The paper's chain pairs angular accelerations from smoothed rates with unsmoothed rates "
+        "and controls; the matched chain smooths every signal once, alike (see `coefficients_from_raw`).",
+        "",
+    ]
+    head = ["key"] + ([f"PDM {chain}", f"PDM {alt}", "change %"] if has_pdm else []) + [f"EEM {chain}", f"EEM {alt}", "change %"]
+    lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    for k in lateral_big(t2["PDM"]):
+        cells = [k]
+        pairs = ([("PDM", f"PDM_{alt}_chain")] if has_pdm else []) + [("EEM", f"EEM_{alt}_chain")]
+        for m0, m1 in pairs:
+            a_, b_ = t2[m0][k]["avg"], t2[m1][k]["avg"]
+            cells += [f"{a_:.4f}", f"{b_:.4f}", f"{100 * (b_ / a_ - 1):+.2f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _truth_markdown(rep: Reproduction) -> list[str]:
+    """Twin: every estimate's error against the truth, beside the scatter the noise causes."""
+    chain, alt = rep.config.chain, other_chain(rep.config.chain)
+    t2, truth = rep.table2, rep.truth
+    cols = [("PDM", f"PDM {chain}"), (f"PDM_{alt}_chain", f"PDM {alt}"), ("EEM", f"EEM {chain}"),
+            (f"EEM_{alt}_chain", f"EEM {alt}"), ("PDM_exact_channels", "PDM exact channels")]
+    cols = [(m, lab) for m, lab in cols if m in t2]
+    pdms = [(m, c) for m, c in (("PDM", chain), (f"PDM_{alt}_chain", alt)) if m in t2]
+    floor = t2.get("noise_floor")
+    head = ["key", "truth"] + [f"{lab} error %" for _, lab in cols]
+    if floor:
+        head += [f"sigma % ({c})" for _, c in pdms] + [f"PDM {c} / sigma" for _, c in pdms]
+    lines = ["## Against the truth", ""]
+    if floor:
+        big = lateral_big(t2["PDM"], truth)
+        lines += [
+            "Error of each estimate against the twin's truth, %. sigma is the draw-to-draw standard "
+            f"deviation of the EEM error over {floor['draws']} other draws of the same sensor noise "
+            "(`twin_noise_floor`, per chain): the scale of what the noise alone moves an estimate fitted "
+            "to one flight. An error of a few sigma is noise; a larger one is bias of the chain or of the "
+            f"method. The noise bound of the checks is {noise_sigmas(floor['draws'], len(big)):.2f} sigma "
+            "(all 13 derivatives at once, 5% family-wise: `noise_sigmas`).",
+            "",
+        ]
+    else:
+        lines += ["Error of each estimate against the twin's truth, %.", ""]
+    lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    for k in lateral_big(t2["PDM"], truth):
+        err = {m: 100 * (t2[m][k]["avg"] / truth[k] - 1) for m, _ in cols}
+        cells = [k, f"{truth[k]:.4f}"] + [f"{err[m]:+.2f}" for m, _ in cols]
+        if floor:
+            sd = {c: floor.get(c, {}).get(k, {}).get("std_pct", 0.0) for _, c in pdms}
+            cells += [f"{sd[c]:.2f}" if sd[c] > 0 else "-" for _, c in pdms]
+            cells += [f"{err[m] / sd[c]:+.1f}" if sd[c] > 0 else "-" for m, c in pdms]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def report_markdown(rep: Reproduction, checks: dict, *, real: bool) -> str:
+    """report.md: the data, Table 2, the chains, the truth (twin), Table 1, the architecture,
+    the seeds, every paper check (:func:`paper_checks`) and the timings."""
+    acc = checks
+    lines = [
+        "# Reproduction of 'Neural Partial Differential Method' (DOI 10.2514/1.46053)",
+        "",
+        f"Data: {'real ATTAS records' if real else 'simulated ATTAS twin (known truth)'} ({rep.flight_name}, "
+        f"{rep.X.shape[0]} samples).",
+        chain_sentence(rep.config.chain, real),
+        f"Paper checks: {acc['n_checks'] - acc['n_failed']} of {acc['n_checks']} pass.",
+        "",
+        "## Table 2",
+        "",
+        table2_body(rep, real=real),
+        "",
+    ]
+    lines += _chains_markdown(rep)
+    if rep.truth:
+        lines += _truth_markdown(rep)
+    if rep.table1:
+        lines += [table1_markdown(rep.table1).replace("# Table 1", "## Table 1"), ""]
+    if rep.joint is not None:
+        lines += ["## Architecture", "",
+                  "RSTD range (min-max) of each output's derivatives; the paper prints one value per output "
+                  "(CY 1.68%, Cl 0.49%, Cn 2.39%).", "",
+                  "| output | per-output 5-1-13-1 | joint 5-13-3 |", "|---|---|---|"]
+        for o in rep.outputs:
+            a, b = rep.train_info["rstd_pattern"][o], rep.joint["rstd_pattern"][o]
+            lines.append(f"| {o} | {a['min']:.2f} - {a['max']:.2f} % | {b['min']:.2f} - {b['max']:.2f} % |")
+        lines.append("")
+    lines += ["## Seeds", "", "| key | min | max | spread % |", "|---|---:|---:|---:|"]
+    for k, v in rep.seed_spread.items():
+        sp = "-" if v["spread_pct"] is None else f"{v['spread_pct']:.2f}"
+        lines.append(f"| {k} | {v['min']:.4f} | {v['max']:.4f} | {sp} |")
+    lines += ["", "## Checks", "", "| check | ok | detail |", "|---|---|---|"]
+    for c in acc["checks"]:
+        lines.append(f"| {c['check']} | {'yes' if c['ok'] else '**no**'} | {c['detail']} |")
+    lines += ["", "## Timings (s)", ""]
+    lines += [f"- {k}: {v:.1f}" for k, v in rep.timings.items()]
+    return "\n".join(lines) + "\n"
