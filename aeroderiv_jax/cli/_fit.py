@@ -1,9 +1,12 @@
-"""``aeroderiv fit``: the everyday command - train, derive, compare with the EEM, keep the model."""
+"""``aeroderiv fit``: the everyday command - train, derive, compare with the EEM, keep the model.
+
+The files are assembled and written by :func:`aeroderiv_jax.report.fit_results` and
+:func:`aeroderiv_jax.report.write_fit_results`; this module parses, trains, prints.
+"""
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 
 def _names(s: str, what: str):
@@ -47,17 +50,12 @@ def register(sub):
 
 def run(args) -> int:
     import jax.numpy as jnp
-    import numpy as np
 
     from .._errors import AeroderivError
-    from .._io import atomic_write_json, atomic_write_text, prepare_output_dir, provenance
-    from .._store import save_model
-    from ..aircraft import Aircraft
-    from ..derivs import method_tables
-    from ..eem import eem, eem_table
+    from .._io import prepare_output_dir, provenance
     from ..fitting import FitConfig, fit_flight, parse_arch
     from ..flight import read_csv
-    from ..report import table2_markdown
+    from ..report import fit_results, table2_markdown, write_fit_results
 
     t0 = time.perf_counter()
     for name in ("seeds", "iterations"):
@@ -72,45 +70,14 @@ def run(args) -> int:
     print(f"{args.flight}: {flight.n_samples} samples; training {args.seeds} seed(s) of "
           f"{args.arch} with {args.method} for {args.iterations} iterations")
     fit = fit_flight(flight, config, progress=True, dtype=jnp.float32 if args.float32 else None)
-    tabs = method_tables(fit.model, fit.X, fit.Y, methods=("PDM", "delta"))
-    e = eem_table(eem(flight, outputs, inputs))
-    results = {"PDM": tabs["PDM"], "delta": tabs["delta"], "EEM": e["EEM"]}
-    truth = flight.meta.get("truth")
-    if truth:
-        from ..derivs import truth_table
-
-        results["truth"] = truth_table({k: v for k, v in truth.items() if k in results["PDM"]})
-    ac = flight.meta.get("aircraft")
-    lref = None
-    if isinstance(ac, dict):
-        try:
-            lref = Aircraft.from_dict(ac, source=str(args.flight)).lateral_ref_length
-        except AeroderivError:
-            lref = ac.get("moment_ref_length")
     prov = provenance(config=config.to_dict(), inputs=[args.flight], seeds=list(range(args.seeds)))
+    records = fit_results(fit, flight, source=args.flight, provenance=prov)
+    paths = write_fit_results(fit, flight, out, records=records)
+    doc = records["derivatives.json"]
+    tables = {k: doc[k] for k in ("PDM", "delta", "EEM", "truth") if k in doc}
+    print(table2_markdown(tables, keys=list(doc["PDM"])))
     tr = fit.train
-    train_json = {
-        "method": args.method, "arch": args.arch, "layout": fit.layout, "sizes": list(fit.sizes),
-        "iterations": np.asarray(tr.iterations).tolist(), "status": np.asarray(tr.status).tolist(),
-        "message": tr.message, "final_cost": np.asarray(tr.cost).tolist(),
-        "cost_history": np.asarray(tr.history).tolist(),
-        "compile_seconds": tr.compile_seconds, "run_seconds": tr.run_seconds,
-        "n_fun": np.asarray(tr.n_fun).tolist(), "n_grad": np.asarray(tr.n_grad).tolist(),
-        "provenance": prov,
-    }
-    atomic_write_json(out / "derivatives.json", results | {"R2_EEM": e["R2"], "moment_ref_length_m": lref,
-                                                           "provenance": prov})
-    head = f"# Derivatives of {Path(args.flight).name}\n\n"
-    if lref:
-        head += f"Cl and Cn referred to {lref} m.\n\n"
-    atomic_write_text(out / "derivatives.md", head + table2_markdown(results,
-                      keys=list(tabs["PDM"])) + "\n")
-    atomic_write_json(out / "train.json", train_json)
-    save_model(out / "model.npz", fit.model, training={k: v for k, v in train_json.items()
-                                                       if k != "cost_history"},
-               extra={"provenance": prov})
-    print(table2_markdown(results, keys=list(tabs["PDM"])))
     print(f"training: {tr.message}; compile {tr.compile_seconds:.1f} s, run {tr.run_seconds:.1f} s")
-    print(f"wrote derivatives.json, derivatives.md, train.json, model.npz to {out}/ "
+    print(f"wrote {', '.join(p.name for p in paths)} to {out}/ "
           f"in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -8,13 +8,13 @@ writes OUT/study.json (configuration, devices, every seed's status, cost and ite
 failures, the derivative statistics over seeds, over samples and pooled, results tables),
 OUT/study.md, the figures OUT/costs.png, OUT/seed_spread.png, OUT/seed_bands.png, the trained
 multi-seed model OUT/model.npz and, with --higher-order, OUT/higher_order.json and
-OUT/higher_order_terms.png.
+OUT/higher_order_terms.png (assembled and written by
+:func:`aeroderiv_jax.report.study_results` and :func:`aeroderiv_jax.report.write_study_results`).
 """
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 from ._fit import _names
 
@@ -56,51 +56,12 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _markdown(res, rows, name: str) -> str:
-    from ..train import status_message
-
-    lines = [f"# Multi-seed study of {name}", "",
-             f"{res.n_seeds} seeds of `{res.config.arch}` ({res.layout}, sizes {list(res.sizes)}), "
-             f"{res.config.method} for {res.config.iterations} iterations, {res.config.dtype}, on "
-             f"{res.n_devices} device(s), block {res.block}: {int(res.ok.sum())} ok, "
-             f"{len(res.failures)} failed ({status_message(res.status)}).", ""]
-    if res.failures:
-        lines += ["Failed seeds (left out of the statistics):", ""]
-        lines += [f"- seed {f['seed']}: {f['status']} in {', '.join(f['networks'])}: {f['message']}"
-                  for f in res.failures]
-        lines.append("")
-    if not rows:
-        return "\n".join(lines) + "No seed is ok: no statistics.\n"
-    qs = list(rows[0]["seeds_percentiles"])
-    lines += ["Over the seeds: AVG, std and RSTD of the seeds' sample averages, and their percentiles. "
-              "Over the samples: the median over seeds of each seed's RSTD (Eq. 25). Pooled: seeds "
-              "and samples together.", "",
-              "| derivative | AVG (seeds) | std (seeds) | RSTD % (seeds) | " + " | ".join(qs)
-              + " | RSTD % (samples, median) | RSTD % (pooled) |",
-              "|---|---:|---:|---:|" + "---:|" * len(qs) + "---:|---:|"]
-
-    def g(x, fmt="{:.4g}"):
-        return "-" if x is None else fmt.format(x)
-
-    for r in rows:
-        lines.append(f"| {r['key']} | {g(r['seeds_avg'])} | {g(r['seeds_std'])} | "
-                     f"{g(r['seeds_rstd_pct'], '{:.2f}')} | "
-                     + " | ".join(g(r["seeds_percentiles"][q]) for q in qs)
-                     + f" | {g(r['samples_rstd_pct_median'], '{:.2f}')} | {g(r['pooled_rstd_pct'], '{:.2f}')} |")
-    return "\n".join(lines) + "\n"
-
-
 def run(args) -> int:
-    import warnings
-
-    import numpy as np
-
     from .._errors import AeroderivError
-    from .._io import atomic_savefig, atomic_write_json, atomic_write_text, prepare_output_dir, provenance
-    from .._store import save_model
+    from .._io import prepare_output_dir, provenance
     from ..flight import read_csv
-    from ..study import (StudyConfig, fig_seed_bands, fig_seed_spread, fig_study_costs, seed_keys,
-                         study, study_json, study_summary)
+    from ..report import study_results, write_study_results
+    from ..study import StudyConfig, seed_keys, study
 
     t0 = time.perf_counter()
     for name in ("seeds", "iterations"):
@@ -127,51 +88,23 @@ def run(args) -> int:
 
     prov = provenance(config=config.to_dict() | {"seeds": args.seeds, "seed": args.seed},
                       inputs=[args.flight], seeds=list(range(args.seeds)))
-    doc = study_json(res) | {"provenance": prov, "flight": str(args.flight)}
-    rows = study_summary(res)
-    written = ["study.json", "study.md", "costs.png", "model.npz"]
-    atomic_savefig(fig_study_costs(res), out / "costs.png")
-    if res.stats is not None:
-        atomic_savefig(fig_seed_spread(res), out / "seed_spread.png")
-        pairs = [(o, i) for o in config.outputs for i in config.inputs][: min(6, len(config.inputs) * len(config.outputs))]
-        atomic_savefig(fig_seed_bands(res, pairs=pairs), out / "seed_bands.png")
-        written += ["seed_spread.png", "seed_bands.png"]
-
-    if args.higher_order:
-        from ..explore import RankOneHessianWarning, fig_terms, term_consistency, terms_table
-
-        if res.stats is None:
-            print("--higher-order: no seed is ok; skipped")
-        else:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", RankOneHessianWarning)
-                ts = term_consistency(res.model, res.X, res.Y, ok=res.ok)
-            rank_one = any(issubclass(w.category, RankOneHessianWarning) for w in caught)
-            if rank_one:
-                print(f"note: {args.arch} has a single neuron in its first hidden layer: its Hessians "
-                      "are rank one and its higher-order terms follow from the first-order weights; "
-                      "use a general network (e.g. --arch per_output:8,8) for higher-order work")
-            table = terms_table(ts)
-            atomic_write_json(out / "higher_order.json", {
-                "order": 2, "max_rstd_pct": ts.max_rstd_pct, "rank_one_hessians": rank_one,
-                "terms": table, "provenance": prov})
-            atomic_savefig(fig_terms(ts), out / "higher_order_terms.png")
-            written += ["higher_order.json", "higher_order_terms.png"]
-            top = [r for r in table if r["consistent"]][:5]
-            print("largest consistent second-order terms: " + (", ".join(
-                f"{r['key']} = {r['mean']:.4g} (+-{r['spread']:.2g}, {r['contribution_pct']:.0f}%)"
-                for r in top) or "none"))
-
-    atomic_write_json(out / "study.json", doc)
-    atomic_write_text(out / "study.md", _markdown(res, rows, Path(args.flight).name))
-    save_model(out / "model.npz", res.model,
-               training={"method": args.method, "iterations": np.asarray(res.iterations).tolist(),
-                         "status": np.asarray(res.status).tolist(), "ok": res.ok.tolist(),
-                         "final_cost": np.asarray(res.cost).tolist()},
-               extra={"provenance": prov})
-    for r in rows[: len(config.inputs) + 1]:
+    records = study_results(res, source=args.flight, provenance=prov, higher_order=args.higher_order)
+    if args.higher_order and "higher_order.json" not in records:
+        print("--higher-order: no seed is ok; skipped")
+    elif args.higher_order:
+        ho = records["higher_order.json"]
+        if ho["rank_one_hessians"]:
+            print(f"note: {args.arch} has a single neuron in its first hidden layer: its Hessians "
+                  "are rank one and its higher-order terms follow from the first-order weights; "
+                  "use a general network (e.g. --arch per_output:8,8) for higher-order work")
+        top = [r for r in ho["terms"] if r["consistent"]][:5]
+        print("largest consistent second-order terms: " + (", ".join(
+            f"{r['key']} = {r['mean']:.4g} (+-{r['spread']:.2g}, {r['contribution_pct']:.0f}%)"
+            for r in top) or "none"))
+    paths = write_study_results(res, out, records=records)
+    for r in records["study.json"]["summary"][: len(config.inputs) + 1]:
         if r["seeds_rstd_pct"] is not None:
             print(f"  {r['key']:>10s}: AVG {r['seeds_avg']:+.4f}, RSTD over seeds {r['seeds_rstd_pct']:.2f} %, "
                   f"over samples {r['samples_rstd_pct_median']:.2f} %")
-    print(f"wrote {', '.join(written)} to {out}/ in {time.perf_counter() - t0:.1f} s")
+    print(f"wrote {', '.join(p.name for p in paths)} to {out}/ in {time.perf_counter() - t0:.1f} s")
     return 0

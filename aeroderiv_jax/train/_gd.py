@@ -19,9 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, Float, PyTree
 
 from .._errors import AeroderivError
 from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm
+from ._scg import bind_args
 from ._status import Status
 
 __all__ = ["GdConfig", "GdState", "gd_init", "gd_step", "gd_run", "gd_algorithm"]
@@ -138,6 +140,16 @@ def gd_algorithm(fun, config: GdConfig = GdConfig()) -> Algorithm:
 
 
 @functools.partial(jax.jit, static_argnames=("fun", "config", "max_iters"))
-def gd_run(fun, params, config: GdConfig = GdConfig(), max_iters: int = 1000) -> RunOutput:
-    """Gradient descent for at most ``max_iters`` iterations as one jitted ``lax.while_loop``."""
-    return run_algorithm(gd_algorithm(fun, config), params, max_iters)
+def gd_run(
+    fun,
+    params: PyTree[Float[Array, "..."]],
+    config: GdConfig = GdConfig(),
+    max_iters: int = 1000,
+    args: PyTree[Array] | None = None,
+) -> RunOutput:
+    """Gradient descent for at most ``max_iters`` iterations as one jitted ``lax.while_loop``.
+
+    ``fun(params)``, or ``fun(params, args)`` with the data ``args`` as traced arguments (a new
+    data set of the same shapes reuses the compiled program), as :func:`scg_run`.
+    """
+    return run_algorithm(gd_algorithm(bind_args(fun, args), config), params, max_iters)

@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, Float, PyTree
 
 with warnings.catch_warnings():
     warnings.filterwarnings(
@@ -30,6 +31,7 @@ with warnings.catch_warnings():
 
 from .._errors import AeroderivError
 from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm, tree_all_finite
+from ._scg import bind_args
 from ._status import Status
 
 __all__ = [
@@ -197,12 +199,26 @@ def ncg_algorithm(fun, config: NcgConfig = NcgConfig()) -> Algorithm:
 
 
 @functools.partial(jax.jit, static_argnames=("fun", "config", "max_iters"))
-def lbfgs_run(fun, params, config: LbfgsConfig = LbfgsConfig(), max_iters: int = 1000) -> RunOutput:
-    """jaxopt LBFGS on the scalar ``fun(params)``, one jitted ``lax.while_loop``."""
-    return run_algorithm(lbfgs_algorithm(fun, config), params, max_iters)
+def lbfgs_run(
+    fun,
+    params: PyTree[Float[Array, "..."]],
+    config: LbfgsConfig = LbfgsConfig(),
+    max_iters: int = 1000,
+    args: PyTree[Array] | None = None,
+) -> RunOutput:
+    """jaxopt LBFGS on the scalar ``fun(params)`` or ``fun(params, args)`` (the data as traced
+    arguments, as :func:`scg_run`), one jitted ``lax.while_loop``."""
+    return run_algorithm(lbfgs_algorithm(bind_args(fun, args), config), params, max_iters)
 
 
 @functools.partial(jax.jit, static_argnames=("fun", "config", "max_iters"))
-def ncg_run(fun, params, config: NcgConfig = NcgConfig(), max_iters: int = 1000) -> RunOutput:
-    """jaxopt NonlinearCG on the scalar ``fun(params)``, one jitted ``lax.while_loop``."""
-    return run_algorithm(ncg_algorithm(fun, config), params, max_iters)
+def ncg_run(
+    fun,
+    params: PyTree[Float[Array, "..."]],
+    config: NcgConfig = NcgConfig(),
+    max_iters: int = 1000,
+    args: PyTree[Array] | None = None,
+) -> RunOutput:
+    """jaxopt NonlinearCG on the scalar ``fun(params)`` or ``fun(params, args)`` (as
+    :func:`scg_run`), one jitted ``lax.while_loop``."""
+    return run_algorithm(ncg_algorithm(bind_args(fun, args), config), params, max_iters)

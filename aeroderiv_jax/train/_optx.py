@@ -30,9 +30,11 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, Float, PyTree
 
 from .._errors import AeroderivError
 from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm, tree_all_finite
+from ._scg import bind_args
 from ._status import Status
 
 __all__ = [
@@ -241,12 +243,26 @@ def lm_algorithm(residual_fun, config: LmConfig = LmConfig()) -> Algorithm:
 
 
 @functools.partial(jax.jit, static_argnames=("fun", "config", "max_iters"))
-def bfgs_run(fun, params, config: BfgsConfig = BfgsConfig(), max_iters: int = 1000) -> RunOutput:
-    """optimistix BFGS on the scalar ``fun(params)``, one jitted ``lax.while_loop``."""
-    return run_algorithm(bfgs_algorithm(fun, config), params, max_iters)
+def bfgs_run(
+    fun,
+    params: PyTree[Float[Array, "..."]],
+    config: BfgsConfig = BfgsConfig(),
+    max_iters: int = 1000,
+    args: PyTree[Array] | None = None,
+) -> RunOutput:
+    """optimistix BFGS on the scalar ``fun(params)`` or ``fun(params, args)`` (the data as
+    traced arguments, as :func:`scg_run`), one jitted ``lax.while_loop``."""
+    return run_algorithm(bfgs_algorithm(bind_args(fun, args), config), params, max_iters)
 
 
 @functools.partial(jax.jit, static_argnames=("residual_fun", "config", "max_iters"))
-def lm_run(residual_fun, params, config: LmConfig = LmConfig(), max_iters: int = 1000) -> RunOutput:
-    """optimistix least squares on ``residual_fun(params)``; cost recorded as 0.5 |r|^2."""
-    return run_algorithm(lm_algorithm(residual_fun, config), params, max_iters)
+def lm_run(
+    residual_fun,
+    params: PyTree[Float[Array, "..."]],
+    config: LmConfig = LmConfig(),
+    max_iters: int = 1000,
+    args: PyTree[Array] | None = None,
+) -> RunOutput:
+    """optimistix least squares on ``residual_fun(params)`` or ``residual_fun(params, args)``
+    (as :func:`scg_run`); cost recorded as 0.5 |r|^2."""
+    return run_algorithm(lm_algorithm(bind_args(residual_fun, args), config), params, max_iters)

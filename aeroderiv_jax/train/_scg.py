@@ -66,12 +66,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, Float, PyTree
 
 from .._errors import AeroderivError
 from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm
 from ._status import Status
 
-__all__ = ["ScgConfig", "ScgState", "scg_init", "scg_step", "scg_run", "scg_algorithm"]
+__all__ = ["ScgConfig", "ScgState", "scg_init", "scg_step", "scg_run", "scg_algorithm", "bind_args"]
 
 HVP_MODES = ("fd", "exact")
 STEP8_NORMS = ("old", "new")
@@ -273,12 +274,33 @@ def scg_algorithm(fun, config: ScgConfig = ScgConfig()) -> Algorithm:
     )
 
 
+def bind_args(fun, args):
+    """The one-argument cost of a run: ``fun`` itself when ``args`` is None, else
+    ``params -> fun(params, args)``, with ``args`` (the data) traced arguments of the jitted run
+    rather than constants baked into its program (optimistix's ``fn(y, args)`` convention)."""
+    if args is None:
+        return fun
+    return lambda params: fun(params, args)
+
+
 @functools.partial(jax.jit, static_argnames=("fun", "config", "max_iters"))
-def scg_run(fun, params, config: ScgConfig = ScgConfig(), max_iters: int = 1000) -> RunOutput:
+def scg_run(
+    fun,
+    params: PyTree[Float[Array, "..."]],
+    config: ScgConfig = ScgConfig(),
+    max_iters: int = 1000,
+    args: PyTree[Array] | None = None,
+) -> RunOutput:
     """Run SCG for at most ``max_iters`` iterations as one jitted ``lax.while_loop``.
 
-    ``fun`` maps the parameter pytree to the scalar cost. Returns a :class:`RunOutput`: final
-    params and cost, status (CONVERGED, MAX_STEPS, NONFINITE, STALLED), iterations, the cost
-    history (max_iters + 1 entries, NaN after the end), n_fun, n_grad and the final state.
+    ``fun(params)`` (``args`` omitted) or ``fun(params, args)`` maps the parameter pytree to
+    the scalar cost. ``fun``, ``config`` and ``max_iters`` are static (part of the compiled
+    program); ``args`` is a pytree of arrays passed as arguments, so a second call with new data
+    of the same shapes and dtypes, and the same ``fun``, reuses the compiled program. Define
+    ``fun`` once (a module-level function, not a new closure per call) to get that reuse.
+
+    Returns a :class:`RunOutput`: final params and cost, status (CONVERGED, MAX_STEPS,
+    NONFINITE, STALLED), iterations, the cost history (max_iters + 1 entries, NaN after the
+    end), n_fun, n_grad and the final state.
     """
-    return run_algorithm(scg_algorithm(fun, config), params, max_iters)
+    return run_algorithm(scg_algorithm(bind_args(fun, args), config), params, max_iters)
