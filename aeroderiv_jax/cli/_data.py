@@ -2,12 +2,20 @@
 
     aeroderiv data attas FILE... [--segments ROW,...] -o flight.csv [--data-dir DIR]
     aeroderiv data attas --paper -o flight.csv [--data-dir DIR]
+    aeroderiv data raw SENSORS.csv -o flight.csv [--aircraft AIRCRAFT.json] [--biases ...]
 
-reads ATTAS records (.mat or .asc, 45 channels), runs the coefficient chain of the paper's
-Sec. III and writes ``flight.csv`` (t, alpha, beta, V, p, q, r, phi, theta, da, de, dr, qbar,
-pstar, qstar, rstar, CX, CY, CZ, CD, CL, Cl, Cm, Cn: at the CG, SI) and beside it
-``flight.json`` (aircraft with its reference lengths, segments, preprocessing, source files
-with their SHA-256, provenance).
+``attas`` reads ATTAS records (.mat or .asc, 45 channels); ``raw`` reads a CSV of raw sensor
+channels (what ``aeroderiv simulate`` writes, or a user's own instrumentation: alpha_nb, beta_nb,
+V_nb, ax_acc, ay_acc, az_acc, p, q, r, phi, theta, da, de, dr, rho, thrust_l, thrust_r; see
+docs/csv-format.md). Both run the coefficient chain of the paper's Sec. III
+(:func:`aeroderiv_jax.flight.coefficients_from_raw`) and write ``flight.csv`` (t, alpha, beta, V,
+p, q, r, phi, theta, da, de, dr, qbar, pstar, qstar, rstar, CX, CY, CZ, CD, CL, Cl, Cm, Cn: at the
+CG, SI) and beside it ``flight.json`` (aircraft with its reference lengths, segments,
+preprocessing, source files with their SHA-256, provenance; for ``raw`` also the truth and extra
+terms of a simulated input).
+
+Options may come before or after the files: each source is its own sub-command, so the files are
+the only positional arguments of its parser.
 """
 
 from __future__ import annotations
@@ -17,40 +25,30 @@ from pathlib import Path
 
 from .._errors import AeroderivError
 
-_HELP = "convert ATTAS flight-test records to the project CSV (CG channels and coefficients)"
+_HELP = "convert flight-test records to the project CSV (CG channels and coefficients)"
 
 CSV_COLUMNS = (
     "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar "
     "CX CY CZ CD CL Cl Cm Cn"
 ).split()
 
+# raw channels the coefficient chain reads (alternatives: da_l + da_r for da, thrust for the pair;
+# alpha, beta, V for the noseboom channels when the flow is measured at the CG)
+RAW_REQUIRED = ("ax_acc", "ay_acc", "az_acc", "p", "q", "r", "phi", "theta", "de", "dr", "rho")
+_BIAS_CHANNELS = ("ax_acc", "ay_acc", "az_acc", "p", "q", "r")
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "data",
-        help=_HELP,
-        description=_HELP + ". Biases are removed, alpha, beta and V carried from the noseboom "
-        "to the CG and smoothed (Spencer 15-point), accelerations carried from the accelerometer "
-        "to the CG, angular accelerations differentiated (8-point formula), thrust removed and "
-        "moments referred to the aerodynamic reference point. The records come with the "
-        "flight-data supplement of Jategaonkar's Flight Vehicle System Identification (AIAA).",
-    )
-    p.add_argument("source", choices=("attas",), help="record layout (attas: 45-channel ATTAS)")
-    p.add_argument("files", nargs="*", metavar="FILE",
-                   help="records in order (.mat or .asc); a bare name is also looked up in "
-                   "--data-dir / $AERODERIV_ATTAS_DIR")
-    p.add_argument("--paper", action="store_true",
-                   help="the paper's record: fAttasElv1.mat fAttasAil1.mat fAttasRud1.mat")
-    p.add_argument("--data-dir", metavar="DIR",
-                   help="directory of the ATTAS records (default $AERODERIV_ATTAS_DIR)")
-    p.add_argument("--segments", metavar="ROW,...", default="",
-                   help="1-based rows (counted through all files) where a manoeuvre starts "
-                   "without a jump in time, e.g. 752 for fAttasAilRud1.asc")
-    p.add_argument("--kind", choices=("raw", "corrected"),
-                   help="raw: biased, flow at the noseboom (Elv/Ail/Rud); corrected: bias-free, "
-                   "flow at the CG (fAttas_qst*); default: from the file name")
+_CHAIN_TEXT = (
+    "Biases are removed, alpha, beta and V carried from the noseboom to the CG and smoothed "
+    "(Spencer 15-point), accelerations carried from the accelerometer to the CG, angular "
+    "accelerations differentiated (8-point formula), thrust removed and moments referred to the "
+    "aerodynamic reference point."
+)
+
+
+def _add_common(p) -> None:
     p.add_argument("--aircraft", metavar="AIRCRAFT.json",
-                   help="aircraft description (default: the ATTAS preset, Cl/Cn on 10.75 m)")
+                   help="aircraft description (default: the ATTAS preset, Cl/Cn on 10.75 m; for "
+                   "'raw' the sidecar's aircraft when it has one)")
     p.add_argument("--smoother", choices=("spencer", "savgol"), default="spencer",
                    help="smoothing and differentiation (default spencer: the paper's)")
     p.add_argument("--chain", choices=("paper", "matched"), default="paper",
@@ -61,7 +59,56 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FLIGHT.csv",
                    help="output CSV; the sidecar goes to the same name with .json")
     p.add_argument("--force", action="store_true", help="overwrite existing output files")
-    p.set_defaults(func=run)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "data",
+        help=_HELP,
+        description=_HELP + ". " + _CHAIN_TEXT + " Sources: attas (the ATTAS records of the "
+        "flight-data supplement of Jategaonkar's Flight Vehicle System Identification, AIAA) and "
+        "raw (a CSV of raw sensor channels, e.g. from 'aeroderiv simulate').",
+    )
+    sources = p.add_subparsers(dest="source", metavar="SOURCE", required=True)
+
+    a = sources.add_parser(
+        "attas", help="45-channel ATTAS records (.mat or .asc)",
+        description="ATTAS records (.mat or .asc, 45 channels) -> the project CSV. " + _CHAIN_TEXT,
+    )
+    a.add_argument("files", nargs="*", metavar="FILE",
+                   help="records in order (.mat or .asc); a bare name is also looked up in "
+                   "--data-dir / $AERODERIV_ATTAS_DIR")
+    a.add_argument("--paper", action="store_true",
+                   help="the paper's record: fAttasElv1.mat fAttasAil1.mat fAttasRud1.mat")
+    a.add_argument("--data-dir", metavar="DIR",
+                   help="directory of the ATTAS records (default $AERODERIV_ATTAS_DIR)")
+    a.add_argument("--segments", metavar="ROW,...", default="",
+                   help="1-based rows (counted through all files) where a manoeuvre starts "
+                   "without a jump in time, e.g. 752 for fAttasAilRud1.asc")
+    a.add_argument("--kind", choices=("raw", "corrected"),
+                   help="raw: biased, flow at the noseboom (Elv/Ail/Rud); corrected: bias-free, "
+                   "flow at the CG (fAttas_qst*); default: from the file name")
+    _add_common(a)
+    a.set_defaults(func=run)
+
+    r = sources.add_parser(
+        "raw", help="a CSV of raw sensor channels (e.g. from 'aeroderiv simulate')",
+        description="A CSV of raw sensor channels (t, alpha_nb, beta_nb, V_nb, ax_acc, ay_acc, "
+        "az_acc, p, q, r, phi, theta, da or da_l and da_r, de, dr, rho, thrust_l and thrust_r or "
+        "thrust; SI units; a flight.json sidecar beside it is read) -> the project CSV. "
+        + _CHAIN_TEXT,
+    )
+    r.add_argument("file", metavar="SENSORS.csv", help="CSV of raw sensor channels")
+    r.add_argument("--flow-at", choices=("noseboom", "cg"),
+                   help="where alpha, beta, V were measured: noseboom (alpha_nb, beta_nb, V_nb; "
+                   "carried to the CG) or cg (alpha, beta, V used as they are); default: the "
+                   "sidecar's flow_at, else noseboom when the CSV has alpha_nb, else cg")
+    r.add_argument("--biases", default="auto", metavar="auto|none|attas|BIASES.json",
+                   help="sensor biases to remove from ax_acc, ay_acc, az_acc, p, q, r (SI): 'auto' "
+                   "(default: the sidecar's biases, else none), 'none', 'attas' (those of the "
+                   "ATTAS Elv1/Ail1/Rud1 records) or a JSON object {channel: bias}")
+    _add_common(r)
+    r.set_defaults(func=run_raw)
 
 
 def _parse_rows(text: str) -> list[int]:
@@ -83,27 +130,61 @@ def _resolve(files: list[str], data_dir: str | None) -> list[Path]:
     out = []
     for f in files:
         p = Path(f)
-        if not p.is_file() and base is not None and (Path(base) / p).is_file():
+        if not p.exists() and base is not None and (Path(base) / p).is_file():
             p = Path(base) / p
+        if p.is_dir():
+            raise AeroderivError(f"{f}: is a directory (expected a .mat or .asc record)")
         if not p.is_file():
             raise AeroderivError(f"{f}: file not found" + ("" if base else " (no --data-dir given)"))
+        if p.suffix.lower() == ".csv":
+            raise AeroderivError(
+                f"{f}: a CSV is not an ATTAS record; for a CSV of raw sensor channels use "
+                f"'aeroderiv data raw {f} -o FLIGHT.csv'"
+            )
         out.append(p)
     return out
+
+
+def _check_output(out: Path, force: bool) -> Path:
+    from ..flight import sidecar_path
+
+    if out.suffix.lower() != ".csv":
+        raise AeroderivError(f"{out}: output must be a .csv file")
+    side = sidecar_path(out)
+    for p in (out, side):
+        if p.is_dir():
+            raise AeroderivError(f"{p}: is a directory")
+        if p.exists() and not force:
+            raise AeroderivError(f"{p}: exists (use --force to overwrite)")
+    return side
+
+
+def _chain(args, raw, aircraft, **kw):
+    from ..flight import coefficients_from_raw
+
+    return coefficients_from_raw(
+        raw, aircraft, smoother=args.smoother, savgol_window=args.savgol_window,
+        savgol_order=args.savgol_order, chain=args.chain, **kw,
+    )
+
+
+def _report(out: Path, side: Path, fd, aircraft) -> None:
+    lref = fd.meta["moment_ref_length"]
+    print(
+        f"wrote {out} ({fd.n_samples} samples, {len(fd.segments)} segments starting at rows "
+        f"{', '.join(str(s + 1) for s in fd.segments)}; Cl, Cn on {lref:g} m, p*, r* on the span "
+        f"{aircraft.span:g} m) and {side}"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from .._io import provenance
     from ..aircraft import ATTAS, load_aircraft
-    from ..flight import PAPER_FILES, attas_dir, coefficients_from_raw, read_attas, sidecar_path
+    from ..flight import PAPER_FILES, attas_dir, read_attas
     from ..flight import write_csv, write_sidecar
 
     out = Path(args.output)
-    if out.suffix.lower() != ".csv":
-        raise AeroderivError(f"{out}: output must be a .csv file")
-    side = sidecar_path(out)
-    for p in (out, side):
-        if p.exists() and not args.force:
-            raise AeroderivError(f"{p}: exists (use --force to overwrite)")
+    side = _check_output(out, args.force)
     if args.paper:
         if args.files:
             raise AeroderivError("give either --paper or FILE..., not both")
@@ -115,10 +196,7 @@ def run(args: argparse.Namespace) -> int:
         files = _resolve(args.files, args.data_dir)
     aircraft = load_aircraft(args.aircraft) if args.aircraft else ATTAS
     raw = read_attas(files, segments=_parse_rows(args.segments), kind=args.kind)
-    fd = coefficients_from_raw(
-        raw, aircraft, smoother=args.smoother, savgol_window=args.savgol_window,
-        savgol_order=args.savgol_order, chain=args.chain,
-    )
+    fd = _chain(args, raw, aircraft)
     write_csv(out, fd, columns=CSV_COLUMNS)
     config = {
         "source": args.source,
@@ -129,10 +207,93 @@ def run(args: argparse.Namespace) -> int:
         "aircraft": args.aircraft or "ATTAS preset",
     }
     write_sidecar(out, fd, extra={"columns": CSV_COLUMNS, "provenance": provenance(config=config, inputs=files)})
-    lref = fd.meta["moment_ref_length"]
-    print(
-        f"wrote {out} ({fd.n_samples} samples, {len(fd.segments)} segments starting at rows "
-        f"{', '.join(str(s + 1) for s in fd.segments)}; Cl, Cn on {lref:g} m, p*, r* on the span "
-        f"{aircraft.span:g} m) and {side}"
-    )
+    _report(out, side, fd, aircraft)
+    return 0
+
+
+def _biases(spec: str, raw) -> tuple[dict, str]:
+    from .._io import read_json
+    from ..flight import ATTAS_BIASES
+
+    if spec == "none":
+        return {}, "none"
+    if spec == "attas":
+        return dict(ATTAS_BIASES), "the ATTAS records'"
+    if spec == "auto":
+        b = raw.meta.get("biases")
+        if isinstance(b, dict) and b:
+            return b, "the sidecar's"
+        return {}, "none (the sidecar lists none)" if "biases" in raw.meta else "none (no sidecar biases)"
+    b = read_json(spec, "biases")
+    if not isinstance(b, dict):
+        raise AeroderivError(f"{spec}: biases must be a JSON object {{channel: bias}}")
+    return b, spec
+
+
+def run_raw(args: argparse.Namespace) -> int:
+    import numbers
+
+    from .._io import provenance, sha256_file
+    from ..aircraft import ATTAS, Aircraft, load_aircraft
+    from ..flight import read_csv, write_csv, write_sidecar
+
+    src = args.file
+    out = Path(args.output)
+    side = _check_output(out, args.force)
+    if Path(src).is_dir():
+        raise AeroderivError(f"{src}: is a directory (expected a CSV file of raw sensor channels)")
+    if Path(src).suffix.lower() != ".csv":
+        raise AeroderivError(f"{src}: expected a .csv file of raw sensor channels "
+                             "(ATTAS .mat/.asc records go through 'aeroderiv data attas')")
+    if Path(src).resolve() == out.resolve():
+        raise AeroderivError(f"{out}: the output would overwrite the input")
+    raw = read_csv(src)
+    flow_at = args.flow_at or raw.meta.get("flow_at") or ("noseboom" if "alpha_nb" in raw else "cg")
+    flow = ("alpha_nb", "beta_nb", "V_nb") if flow_at == "noseboom" else ("alpha", "beta", "V")
+    need = list(RAW_REQUIRED) + list(flow)
+    if "da" not in raw:
+        need += ["da_l", "da_r"]
+    if not ("thrust" in raw or ("thrust_l" in raw and "thrust_r" in raw)):
+        need += ["thrust_l", "thrust_r"]
+    missing = [c for c in need if c not in raw]
+    if missing:
+        raise AeroderivError(
+            f"{src}: missing raw channel(s) {', '.join(missing)} for the coefficient chain "
+            f"(flow at the {flow_at}; see docs/csv-format.md)"
+        )
+    biases, bias_from = _biases(args.biases, raw)
+    for c, v in biases.items():
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise AeroderivError(f"biases: {c!r} must be a number, got {v!r}")
+    dropped = sorted(set(biases) - set(_BIAS_CHANNELS))
+    biases = {c: float(v) for c, v in biases.items() if c in _BIAS_CHANNELS}
+    if args.aircraft:
+        aircraft, ac_from = load_aircraft(args.aircraft), args.aircraft
+    elif isinstance(raw.meta.get("aircraft"), dict):
+        aircraft = Aircraft.from_dict(dict(raw.meta["aircraft"]), source=f"{src} sidecar 'aircraft'")
+        ac_from = "the sidecar"
+    else:
+        aircraft, ac_from = ATTAS, "ATTAS preset"
+    fd = _chain(args, raw, aircraft, biases=biases, flow_at=flow_at)
+    fd.meta["sources"] = [{"path": str(src), "sha256": sha256_file(src)}]
+    for k in ("truth", "extra_terms"):  # a simulated input's known answer travels on
+        if raw.meta.get(k):
+            fd.meta[k] = raw.meta[k]
+    write_csv(out, fd, columns=CSV_COLUMNS)
+    config = {
+        "source": "raw",
+        "flow_at": flow_at,
+        "biases": biases,
+        "biases_from": bias_from,
+        "smoother": args.smoother,
+        "chain": args.chain,
+        "aircraft": ac_from,
+    }
+    inputs = [Path(src)] + ([Path(raw.meta["sidecar"])] if raw.meta.get("sidecar") else [])
+    write_sidecar(out, fd, extra={"columns": CSV_COLUMNS, "provenance": provenance(config=config, inputs=inputs)})
+    _report(out, side, fd, aircraft)
+    notes = [f"aircraft: {ac_from}", f"flow at the {flow_at}", f"biases: {bias_from}"]
+    if dropped:
+        notes.append(f"biases not removed (no such step in the chain): {', '.join(dropped)}")
+    print("; ".join(notes))
     return 0

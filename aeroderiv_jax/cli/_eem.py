@@ -5,8 +5,10 @@
 reads ``flight.csv`` (and its sidecar ``flight.json`` when present: segments, reference
 lengths), fits CY, Cl, Cn on (1, beta, p*, r*, da, dr) (Eqs. 1-3) and, when the channels are
 there, CD, CL on (1, alpha) and Cm on (1, alpha, q*, de); prints estimate and RSTD (Eq. 25) per
-derivative and R^2 per coefficient. ``--json`` writes
-``{"EEM": {"CY_0": {"avg", "std", "rstd_pct"}, ...}, "R2": {coef: value}, ...}``.
+derivative, R^2 per coefficient and the derivatives this flight cannot identify (flags E: the
+regressor barely varies, R: RSTD > 50%, C: regressors correlated above 0.9; see
+:mod:`aeroderiv_jax.eem`). ``--json`` writes ``{"EEM": {"CY_0": {"avg", "std", "rstd_pct",
+"flags"}, ...}, "R2": {coef: value}, "identifiability": {...}, ...}``.
 """
 
 from __future__ import annotations
@@ -41,12 +43,12 @@ def register(subparsers) -> None:
 
 
 def _format(results, colored: bool) -> list[str]:
-    from ..eem import eem_table
+    from ..eem import CORRELATION_MAX, FLAG_CODES, RSTD_MAX_PCT, eem_table
 
     tab = eem_table(results)
     lines = []
     head = f"{'derivative':<12}{'estimate':>11}{'RSTD %':>9}"
-    lines.append(head + (f"{'white %':>9}" if colored else ""))
+    lines.append(head + (f"{'white %':>9}" if colored else "") + "  flags")
     for res in results:
         for i, coef in enumerate(res.outputs):
             for j, prm in enumerate(res.params):
@@ -55,8 +57,17 @@ def _format(results, colored: bool) -> list[str]:
                 if colored:
                     white = 100 * float(res.std_error_white[i, j]) / abs(float(res.theta[i, j]))
                     row += f"{white:>9.2f}"
-                lines.append(row)
+                codes = "".join(FLAG_CODES[c] for c in tab["EEM"][k]["flags"])
+                lines.append(row + (f"  {codes}" if codes else ""))
     lines.append("R^2: " + ", ".join(f"{c} {v:.4f}" for c, v in tab["R2"].items()))
+    flagged = tab["identifiability"]["flagged"]
+    if flagged:
+        lines.append(
+            f"not identifiable on this flight ({len(flagged)} flagged; E: regressor barely varies, "
+            f"R: RSTD > {RSTD_MAX_PCT:g}%, C: regressors correlated above {CORRELATION_MAX:g}):"
+        )
+        for k, msgs in flagged.items():
+            lines.append(f"  {k}: " + "; ".join(msgs))
     return lines
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
 from pathlib import Path
 
@@ -126,58 +127,72 @@ def read_csv(path, *, sidecar: bool = True, on_degrees: str = "error") -> Flight
 
     Segments: a new one wherever time jumps by more than 1.5 dt or runs backwards, plus those the
     sidecar lists (when ``sidecar`` and ``<stem>.json`` exists); the sidecar's other entries go to
-    ``meta``. Bad input (no ``t`` column, duplicate names, a row with the wrong number of fields,
-    a value that is not a number, NaN or inf, angles in degrees) raises :class:`AeroderivError`
-    naming the file, line and channel.
+    ``meta``. A time that repeats the previous row's also starts a segment, with a UserWarning
+    naming the file and the line. Bad input (a directory, no ``t`` column, duplicate names, a row
+    with the wrong number of fields, a value that is not a number, NaN or inf, angles in degrees)
+    raises :class:`AeroderivError` naming the file (as given), line and channel. The record's
+    ``name`` is the path as given, so later messages name the file the user typed.
     """
+    label = os.fspath(path)  # the path as given: messages and the record's name use it
     path = Path(path)
+    if path.is_dir():
+        raise AeroderivError(f"{label}: is a directory (expected a flight CSV file)")
     if not path.is_file():
-        raise AeroderivError(f"{path}: file not found")
+        raise AeroderivError(f"{label}: file not found")
     text = path.read_text()
     lines = text.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
     if not lines:
-        raise AeroderivError(f"{path}: empty file (expected a header row of channel names)")
+        raise AeroderivError(f"{label}: empty file (expected a header row of channel names)")
     names = [n.strip() for n in lines[0].split(",")]
     if any(not n for n in names):
-        raise AeroderivError(f"{path}: empty column name in the header")
+        raise AeroderivError(f"{label}: empty column name in the header")
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise AeroderivError(f"{path}: duplicate column(s) {', '.join(dup)}")
+        raise AeroderivError(f"{label}: duplicate column(s) {', '.join(dup)}")
     if "t" not in names:
-        raise AeroderivError(f"{path}: no 't' (time) column in the header")
+        raise AeroderivError(f"{label}: no 't' (time) column in the header")
     try:
         float(names[0])
     except ValueError:
         pass
     else:
-        raise AeroderivError(f"{path}: first row is numbers, expected a header row of channel names")
+        raise AeroderivError(f"{label}: first row is numbers, expected a header row of channel names")
     rows = []
     for i, line in enumerate(lines[1:], start=2):
         fields = line.split(",")
         if len(fields) != len(names):
             raise AeroderivError(
-                f"{path}: line {i} has {len(fields)} fields, the header has {len(names)}"
+                f"{label}: line {i} has {len(fields)} fields, the header has {len(names)}"
             )
         try:
             rows.append([float(f) for f in fields])
         except ValueError:
             bad = next(j for j, f in enumerate(fields) if not _is_float(f))
             raise AeroderivError(
-                f"{path}: line {i}, channel {names[bad]!r}: {fields[bad].strip()!r} is not a number"
+                f"{label}: line {i}, channel {names[bad]!r}: {fields[bad].strip()!r} is not a number"
             ) from None
     if not rows:
-        raise AeroderivError(f"{path}: header but no samples")
+        raise AeroderivError(f"{label}: header but no samples")
     data = np.asarray(rows, dtype=float)
     bad = ~np.isfinite(data)
     if bad.any():
         i, j = np.argwhere(bad)[0]
         raise AeroderivError(
-            f"{path}: channel {names[j]!r} is not finite ({data[i, j]}) at line {i + 2}"
+            f"{label}: channel {names[j]!r} is not finite ({data[i, j]}) at line {i + 2}"
         )
     cols = {n: data[:, j] for j, n in enumerate(names)}
     t = cols.pop("t")
+    dup_rows = np.flatnonzero(np.diff(t) == 0)
+    if dup_rows.size:
+        i = int(dup_rows[0])
+        more = f" ({dup_rows.size} repeated times in all)" if dup_rows.size > 1 else ""
+        warnings.warn(
+            f"{label}: line {i + 3}: time {float(t[i + 1])!r} repeats the previous row's; a new segment "
+            f"starts there{more}",
+            UserWarning, stacklevel=2,
+        )
     meta: dict = {"source": str(path)}
     segments = set(_time_segments(t))
     doc = read_sidecar(path) if sidecar else None
@@ -187,13 +202,13 @@ def read_csv(path, *, sidecar: bool = True, on_degrees: str = "error") -> Flight
             raise AeroderivError(f"{sidecar_path(path)}: 'segments' must be a list of integers")
         if doc.get("n_samples", len(t)) != len(t):
             raise AeroderivError(
-                f"{sidecar_path(path)}: sidecar is for {doc['n_samples']} samples, {path} has {len(t)}"
+                f"{sidecar_path(path)}: sidecar is for {doc['n_samples']} samples, {label} has {len(t)}"
             )
         segments |= set(segs)
         meta.update({k: v for k, v in doc.items() if k not in ("segments", "n_samples")})
         meta["sidecar"] = str(sidecar_path(path))
-    flight = FlightData(t, cols, tuple(sorted(segments)), meta, name=path.stem)
-    check_angles(flight, str(path), on_degrees)
+    flight = FlightData(t, cols, tuple(sorted(segments)), meta, name=label)
+    check_angles(flight, label, on_degrees)
     return flight
 
 

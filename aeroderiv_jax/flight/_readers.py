@@ -18,6 +18,7 @@ variables already at the CG, so for them ``biases`` is None and ``flow_at`` is "
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -133,25 +134,29 @@ _KINDS = {
 
 def attas_dir(path=None) -> Path:
     """The ATTAS data directory: ``path`` if given, else $AERODERIV_ATTAS_DIR, else an error."""
-    import os
-
     d = path if path is not None else os.environ.get("AERODERIV_ATTAS_DIR")
     if d is None:
         raise AeroderivError(
             "no ATTAS data directory: give one or set AERODERIV_ATTAS_DIR (the records come "
             "with the flight-data supplement of Jategaonkar's Flight Vehicle System Identification)"
         )
+    label = os.fspath(d)
     d = Path(d)
+    if d.exists() and not d.is_dir():
+        raise AeroderivError(f"{label}: is a file, not a directory (expected the ATTAS data directory)")
     if not d.is_dir():
-        raise AeroderivError(f"{d}: ATTAS data directory not found")
+        raise AeroderivError(f"{label}: ATTAS data directory not found")
     return d
 
 
 def read_matrix(path, n_channels: int | None = None) -> np.ndarray:
     """The samples x channels matrix of a ``.mat`` (one variable) or ``.asc`` record."""
+    label = os.fspath(path)
     path = Path(path)
+    if path.is_dir():
+        raise AeroderivError(f"{label}: is a directory (expected a .mat or .asc record)")
     if not path.is_file():
-        raise AeroderivError(f"{path}: file not found")
+        raise AeroderivError(f"{label}: file not found")
     suffix = path.suffix.lower()
     if suffix == ".mat":
         from scipy.io import loadmat
@@ -159,7 +164,7 @@ def read_matrix(path, n_channels: int | None = None) -> np.ndarray:
         try:
             d = loadmat(str(path))
         except Exception as e:  # scipy raises several types for a corrupt file
-            raise AeroderivError(f"{path}: cannot read as a MATLAB file ({e})") from None
+            raise AeroderivError(f"{label}: cannot read as a MATLAB file ({e})") from None
         arrays = {k: v for k, v in d.items() if not k.startswith("__") and isinstance(v, np.ndarray)}
         if path.stem in arrays:
             m = arrays[path.stem]
@@ -167,24 +172,24 @@ def read_matrix(path, n_channels: int | None = None) -> np.ndarray:
             m = next(iter(arrays.values()))
         else:
             raise AeroderivError(
-                f"{path}: expected one matrix named {path.stem!r}, found {', '.join(arrays) or 'none'}"
+                f"{label}: expected one matrix named {path.stem!r}, found {', '.join(arrays) or 'none'}"
             )
     elif suffix in (".asc", ".txt", ".dat"):
         try:
             m = np.loadtxt(path, dtype=float, ndmin=2)
         except ValueError as e:
-            raise AeroderivError(f"{path}: not a whitespace-separated numeric table ({e})") from None
+            raise AeroderivError(f"{label}: not a whitespace-separated numeric table ({e})") from None
     else:
-        raise AeroderivError(f"{path}: unknown record type {suffix!r} (expected .mat or .asc)")
+        raise AeroderivError(f"{label}: unknown record type {suffix!r} (expected .mat or .asc)")
     m = np.asarray(m, dtype=float)
     if m.ndim != 2 or m.shape[0] < 2:
-        raise AeroderivError(f"{path}: expected a samples x channels matrix, got shape {m.shape}")
+        raise AeroderivError(f"{label}: expected a samples x channels matrix, got shape {m.shape}")
     if n_channels is not None and m.shape[1] != n_channels:
-        raise AeroderivError(f"{path}: has {m.shape[1]} channels, expected {n_channels}")
+        raise AeroderivError(f"{label}: has {m.shape[1]} channels, expected {n_channels}")
     bad = ~np.isfinite(m)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise AeroderivError(f"{path}: channel {j + 1} is not finite at row {i + 1}")
+        raise AeroderivError(f"{label}: channel {j + 1} is not finite at row {i + 1}")
     return m
 
 

@@ -79,18 +79,25 @@ _KEY_VARS = {"0": None, "alpha": "alpha", "beta": "beta", "p": "pstar", "q": "qs
 MATRIX_CHANNELS = ("1", "alpha", "beta", "pstar", "qstar", "rstar", "da", "de", "dr")
 
 # Table 2 (EEM column) of the paper for the lateral part (p, r mean p*, r* with the full span;
-# Cl, Cn on the ATTAS lateral reference length 10.75 m), and the EEM fits on the same records for
-# the longitudinal part (CD, CL in stability axes, Cm about the aerodynamic reference point).
+# Cl, Cn on the ATTAS lateral reference length 10.75 m), and the project's EEM fits on the same
+# records (``eem_longitudinal(load_paper_flight())``) for the longitudinal part (CD, CL in
+# stability axes, Cm about the aerodynamic reference point, q* = q cbar/(2V)). Every value agrees
+# with the project's EEM on the paper's records within three standard errors plus half a unit of
+# its last digit (tests/test_twin_derivatives.py), with one exception taken from the fit instead
+# of the print: Cl_0, printed -0.0002 (7.18%) where the fit gives -0.000315 (6.21%), six standard
+# errors away; the printed RSTD at the printed bound implies |Cl_0| = 0.00027, so the printed
+# pair cannot come from one fit. Cm_q is referred to q* = q cbar/(2V) (the fit gives -11.67;
+# -5.83, its value for q cbar/V, halved the twin's pitch damping).
 ATTAS_DERIVATIVES: Mapping[str, float] = MappingProxyType({
     "CY_0": -0.0071, "CY_beta": -1.0483, "CY_p": 0.2058, "CY_r": 0.6157, "CY_da": 0.0083,
     "CY_dr": 0.1909,
-    "Cl_0": -0.0002, "Cl_beta": -0.1127, "Cl_p": -0.7557, "Cl_r": 0.2866, "Cl_da": -0.1928,
+    "Cl_0": -0.000315, "Cl_beta": -0.1127, "Cl_p": -0.7557, "Cl_r": 0.2866, "Cl_da": -0.1928,
     "Cl_dr": 0.0439,
     "Cn_0": 0.0029, "Cn_beta": 0.2572, "Cn_p": -0.0921, "Cn_r": -0.1265, "Cn_da": -0.0119,
     "Cn_dr": -0.1430,
     "CL_0": 0.2350, "CL_alpha": 5.226,
     "CD_0": 0.0398, "CD_alpha": 0.260,
-    "Cm_0": 0.0799, "Cm_alpha": -0.878, "Cm_q": -5.83, "Cm_de": -0.985,
+    "Cm_0": 0.0799, "Cm_alpha": -0.878, "Cm_q": -11.67, "Cm_de": -0.985,
 })
 
 
@@ -245,5 +252,6 @@ def linear_model(derivs: Mapping[str, float], extra_terms=None) -> AeroModel:
 
 
 def attas_aero(extra_terms=None) -> AeroModel:
-    """The ATTAS twin: Table 2's EEM lateral derivatives, the EEM longitudinal fits."""
+    """The ATTAS twin: Table 2's EEM lateral derivatives, the EEM longitudinal fits
+    (:data:`ATTAS_DERIVATIVES`)."""
     return linear_model(ATTAS_DERIVATIVES, extra_terms)
