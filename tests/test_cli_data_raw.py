@@ -154,3 +154,22 @@ def test_repeated_time_warns_with_file_and_line(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         read_csv(q)
+
+
+def test_cli_prints_a_warning_as_one_line(tmp_path):
+    """A warning raised under a command reaches the user as one line naming the command."""
+    p = tmp_path / "dup.csv"
+    rows = ["t,beta,pstar,rstar,da,dr,CY,Cl,Cn"]
+    rng = np.random.default_rng(0)
+    times = [0.0, 0.04, 0.04] + [0.04 * k for k in range(2, 40)]
+    for t in times:
+        v = rng.normal(size=8) * 0.01
+        rows.append(",".join([repr(t)] + [repr(float(x)) for x in v]))
+    p.write_text("\n".join(rows) + "\n")
+    r = subprocess.run([sys.executable, "-m", "aeroderiv_jax", "eem", str(p)], capture_output=True,
+                       text=True, cwd=tmp_path, timeout=300)
+    warn = [ln for ln in r.stderr.splitlines() if "repeats" in ln]
+    assert r.returncode == 0, r.stderr
+    assert warn == [f"aeroderiv eem: warning: {p}: line 4: time 0.04 repeats the previous row's; "
+                    "a new segment starts there"]
+    assert "Traceback" not in r.stderr and "warnings.warn" not in r.stderr

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from .._errors import AeroderivError
 from .._version import __version__
@@ -53,7 +54,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         _enable_x64(args)
-        rc = args.func(args)
+        with warnings.catch_warnings():
+            # a warning is one line naming the command, not a source path and a code line
+            warnings.showwarning = lambda message, *a, **k: print(
+                f"aeroderiv {args.command}: warning: {message}", file=sys.stderr)
+            rc = args.func(args)
         return int(rc or 0)
     except AeroderivError as e:
         print(f"aeroderiv {args.command}: error: {e}", file=sys.stderr)

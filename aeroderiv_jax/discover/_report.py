@@ -149,10 +149,7 @@ def _shade(ax, windows, channel, t):
 def figures(res: DiscoverResult) -> dict:
     """matplotlib figures of a :class:`DiscoverResult`: {"residuals", "derivative_map",
     "simulation" (when simulated)}."""
-    import matplotlib
-
-    matplotlib.use(matplotlib.get_backend())
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     figs = {}
     n = len(res.outputs)
@@ -160,7 +157,8 @@ def figures(res: DiscoverResult) -> dict:
     before, after = res.baseline, res.refit
     windows = res.disagreement.windows
     idx = np.arange(len(t))
-    fig, axes = plt.subplots(n, 1, figsize=(10, 1.9 * n + 0.6), sharex=True, squeeze=False)
+    fig = Figure(figsize=(10, 1.9 * n + 0.6), layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     for ax, c in zip(axes[:, 0], res.outputs):
         _shade(ax, windows, c, t)
         ax.plot(idx, before.fit.residuals[c], color="0.55", lw=0.7, label="baseline")
@@ -169,7 +167,6 @@ def figures(res: DiscoverResult) -> dict:
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[0, 0].set_title("Measured minus model (shaded: windows beyond the noise)")
     axes[-1, 0].set_xlabel("sample (segments joined)")
-    fig.tight_layout()
     figs["residuals"] = fig
 
     ff = res.naming.flexible
@@ -188,7 +185,8 @@ def figures(res: DiscoverResult) -> dict:
                 panels.append((c, sc[0].pair[0], sc[0].pair[1], None))
                 break
     if panels:
-        fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
+        fig = Figure(figsize=(5 * len(panels), 4), layout="constrained")
+        axes = fig.subplots(1, len(panels), squeeze=False)
         for ax, (c, d_ch, vs_ch, name) in zip(axes[0], panels):
             k, i, j = ff.outputs.index(c), chans.index(d_ch), chans.index(vs_ch)
             D = ff.jacobian[:, :, k, i].mean(axis=0)
@@ -205,13 +203,12 @@ def figures(res: DiscoverResult) -> dict:
             ax.set_ylabel(f"d{c}/d{d_ch} ({key})")
             ax.set_title(name or f"strongest curvature: {d_ch}, {vs_ch} (nothing named)", fontsize=9)
             ax.legend(fontsize=7)
-        fig.tight_layout()
         figs["derivative_map"] = fig
 
     if before.simulation is not None:
         states = list(before.simulation["simulated"])
-        fig, axes = plt.subplots(len(states), 1, figsize=(10, 1.7 * len(states) + 0.6), sharex=True,
-                                 squeeze=False)
+        fig = Figure(figsize=(10, 1.7 * len(states) + 0.6), layout="constrained")
+        axes = fig.subplots(len(states), 1, sharex=True, squeeze=False)
         for ax, s in zip(axes[:, 0], states):
             _shade(ax, windows, s, t)
             f = 180 / math.pi
@@ -224,7 +221,6 @@ def figures(res: DiscoverResult) -> dict:
         axes[0, 0].legend(loc="upper right", fontsize=8)
         axes[0, 0].set_title("Simulation with the measured controls against the measurement")
         axes[-1, 0].set_xlabel("sample (segments joined)")
-        fig.tight_layout()
         figs["simulation"] = fig
     return figs
 
@@ -233,8 +229,6 @@ def write_report(res: DiscoverResult, out_dir, *, force: bool = False,
                  provenance: dict | None = None) -> dict:
     """Write report.json, report.md, model.json and the figures into ``out_dir``; returns
     {name: path}."""
-    import matplotlib.pyplot as plt
-
     from .._io import atomic_savefig, atomic_write_json, atomic_write_text, prepare_output_dir, to_jsonable
 
     out = prepare_output_dir(out_dir, force=force)
@@ -249,6 +243,5 @@ def write_report(res: DiscoverResult, out_dir, *, force: bool = False,
     for name, fig in figures(res).items():
         p = out / f"{name}.png"
         atomic_savefig(fig, p)
-        plt.close(fig)
         paths[f"{name}.png"] = p
     return paths

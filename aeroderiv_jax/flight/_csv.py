@@ -207,6 +207,7 @@ def read_csv(path, *, sidecar: bool = True, on_degrees: str = "error") -> Flight
         segments |= set(segs)
         meta.update({k: v for k, v in doc.items() if k not in ("segments", "n_samples")})
         meta["sidecar"] = str(sidecar_path(path))
+    meta["path"] = str(path)  # the file read, also where the sidecar names another source
     flight = FlightData(t, cols, tuple(sorted(segments)), meta, name=label)
     check_angles(flight, label, on_degrees)
     return flight

@@ -117,12 +117,7 @@ def _write(path: Path, record) -> Path:
         return atomic_write_json(path, record)
     if path.suffix == ".md":
         return atomic_write_text(path, record)
-    import matplotlib.pyplot as plt
-
-    try:
-        return atomic_savefig(record, path)
-    finally:
-        plt.close(record)
+    return atomic_savefig(record, path)  # a matplotlib Figure: no pyplot state to close
 
 
 def write_study_results(res, out_dir: str | os.PathLike, *, source: str | None = None,
