@@ -1,4 +1,6 @@
-"""Network of Eqs. 4-14 and the Eq. 13 scaling."""
+"""Network of Eqs. 4-14, the Eq. 13 scaling, and Eq. 15 as a fused samples-minor kernel."""
+
+from ._fused import fused_cost as fused_cost
 
 from ._model import LAYOUTS as LAYOUTS
 from ._model import Model as Model

@@ -29,8 +29,13 @@ from ._scg import ScgState as ScgState
 from ._scg import scg_init as scg_init
 from ._scg import scg_run as scg_run
 from ._scg import scg_step as scg_step
+from ._status import FAILED_STATUSES as FAILED_STATUSES
+from ._status import NORMAL_END as NORMAL_END
+from ._status import OK_STATUSES as OK_STATUSES
 from ._status import Status as Status
+from ._status import status_failed as status_failed
 from ._status import status_message as status_message
+from ._status import status_ok as status_ok
 from ._train import BATCH_MODES as BATCH_MODES
 from ._train import METHODS as METHODS
 from ._train import ProgressInfo as ProgressInfo
@@ -42,12 +47,15 @@ __all__ = [
     "Algorithm",
     "BATCH_MODES",
     "BfgsConfig",
+    "FAILED_STATUSES",
     "GdConfig",
     "GdState",
     "LbfgsConfig",
     "LmConfig",
     "METHODS",
+    "NORMAL_END",
     "NcgConfig",
+    "OK_STATUSES",
     "ProgressInfo",
     "RunOutput",
     "ScgConfig",
@@ -68,6 +76,8 @@ __all__ = [
     "scg_init",
     "scg_run",
     "scg_step",
+    "status_failed",
     "status_message",
+    "status_ok",
     "train",
 ]

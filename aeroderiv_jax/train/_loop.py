@@ -16,6 +16,11 @@ A step that detects a problem (NaN, stall, divergence) sets ``status`` and leave
 continuing the same carry up to an iteration bound: one call is the whole run, several calls
 are the same run in chunks (identical iterates), with Python in between for a progress bar or
 Ctrl-C.
+
+Two drivers stand on it, :func:`aeroderiv_jax.train.train` and :func:`aeroderiv_jax.study.study`:
+each builds its per-network programs with :func:`member_programs` (an :class:`Algorithm` made
+from the member's cost function), vmaps (and, for the study, shards) them, compiles them with
+:func:`compile_programs` through the one compile cache, and runs them with :func:`drive_chunks`.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ __all__ = [
     "RunOutput",
     "start",
     "advance",
+    "member_programs",
+    "compile_programs",
+    "snapshot_iters",
     "final_status",
     "drive_chunks",
     "run_algorithm",
@@ -105,6 +113,13 @@ def num_snapshots(max_iters: int, keep_every: int | None) -> int:
     return 0 if keep_every is None else max_iters // keep_every + 1
 
 
+def snapshot_iters(max_iters: int, keep_every: int | None) -> np.ndarray | None:
+    """The iterations 0, keep_every, 2 keep_every, ... at which snapshots are kept (None: none)."""
+    if keep_every is None:
+        return None
+    return np.arange(num_snapshots(max_iters, keep_every)) * keep_every
+
+
 def start(algorithm: Algorithm, params, max_iters: int, keep_every: int | None = None) -> Carry:
     """Initialise: the state, a history buffer of max_iters + 1 NaNs with the initial cost at 0."""
     state = algorithm.init(params)
@@ -142,6 +157,36 @@ def advance(algorithm: Algorithm, carry: Carry, k_stop, keep_every: int | None =
         return Carry(state, history, snapshots)
 
     return jax.lax.while_loop(cond, body, carry)
+
+
+def member_programs(algorithm_of: Callable[..., Algorithm], max_iters: int,
+                    keep_every: int | None = None):
+    """The two programs of one network: ``start_member(params, *data) -> Carry`` and
+    ``advance_member(carry, k_stop, *data) -> Carry``.
+
+    ``algorithm_of(*data)`` builds the :class:`Algorithm` from the member's data (its cost
+    function closes over them), e.g. ``lambda X, Y: scg_algorithm(lambda p: cost(p, X, Y))``.
+    A driver vmaps these over its members and jits (or shards) them.
+    """
+
+    def start_member(params, *data):
+        return start(algorithm_of(*data), params, max_iters, keep_every)
+
+    def advance_member(carry, k_stop, *data):
+        return advance(algorithm_of(*data), carry, k_stop, keep_every)
+
+    return start_member, advance_member
+
+
+def compile_programs(start_fn, advance_fn, params, data: tuple, compiler_options=None):
+    """Ahead-of-time executables of jitted ``start_fn(params, *data)`` and
+    ``advance_fn(carry, k_stop, *data)`` (``k_stop`` an int32 scalar), for a compile cache's build.
+    """
+    start_c = start_fn.lower(params, *data).compile(compiler_options=compiler_options)
+    carry = jax.eval_shape(start_fn, params, *data)
+    k = jax.ShapeDtypeStruct((), jnp.int32)
+    advance_c = advance_fn.lower(carry, k, *data).compile(compiler_options=compiler_options)
+    return start_c, advance_c
 
 
 def final_status(status, k, max_iters: int, interrupted: bool = False):

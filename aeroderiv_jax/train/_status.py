@@ -2,6 +2,13 @@
 
 Modelled on optimistix's ``RESULTS``: a run never ends silently. A NaN or inf anywhere is
 ``NONFINITE`` (the last finite parameters are kept), never "converged".
+
+The codes fall in three classes, defined here once for :func:`~aeroderiv_jax.train.train`,
+the study and the fit: a **normal end** (:data:`NORMAL_END`), a **failure**
+(:data:`FAILED_STATUSES`) and **INTERRUPTED**, which is neither. A run is **ok**
+(:func:`status_ok`) when it ended normally or was interrupted: either way its parameters are a
+finite iterate of the algorithm (after Ctrl-C, that of the last completed chunk), fit to be
+used; a failure's are not.
 """
 
 from __future__ import annotations
@@ -10,11 +17,26 @@ from enum import IntEnum
 
 import numpy as np
 
-__all__ = ["Status", "status_message"]
+__all__ = [
+    "Status",
+    "status_message",
+    "NORMAL_END",
+    "FAILED_STATUSES",
+    "OK_STATUSES",
+    "status_ok",
+    "status_failed",
+]
 
 
 class Status(IntEnum):
-    """Status codes carried (as int32 arrays) by every training state and result."""
+    """Status codes carried (as int32 arrays) by every training state and result.
+
+    Classes: a normal end (CONVERGED, MAX_STEPS, STALLED: the run stopped by its own rule;
+    STALLED is the best the dtype allows); a failure (NONFINITE, DIVERGED, SOLVER_FAILED: the
+    parameters are not to be used); INTERRUPTED (stopped by the user between chunks: not a
+    normal end, not a failure). **ok** means "not a failure and ended": a normal end or
+    INTERRUPTED (:func:`status_ok`); RUNNING is never ok (no result carries it).
+    """
 
     #: internal: the run has not ended yet (never returned by :func:`train`)
     RUNNING = -1
@@ -32,6 +54,24 @@ class Status(IntEnum):
     DIVERGED = 5
     #: an external solver (optimistix / jaxopt) reported a failure of its own
     SOLVER_FAILED = 6
+
+
+#: a normal end: the run stopped by its own rule
+NORMAL_END = (int(Status.CONVERGED), int(Status.MAX_STEPS), int(Status.STALLED))
+#: a failure: the parameters are not a usable iterate (a study leaves such seeds out)
+FAILED_STATUSES = (int(Status.NONFINITE), int(Status.DIVERGED), int(Status.SOLVER_FAILED))
+#: ok: a normal end, or INTERRUPTED (the last completed chunk's iterate)
+OK_STATUSES = NORMAL_END + (int(Status.INTERRUPTED),)
+
+
+def status_ok(status) -> np.ndarray:
+    """True where a status code is ok (:data:`OK_STATUSES`: a normal end or INTERRUPTED)."""
+    return np.isin(np.asarray(status), OK_STATUSES)
+
+
+def status_failed(status) -> np.ndarray:
+    """True where a status code is a failure (:data:`FAILED_STATUSES`)."""
+    return np.isin(np.asarray(status), FAILED_STATUSES)
 
 
 _MESSAGES = {

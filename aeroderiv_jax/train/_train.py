@@ -17,22 +17,29 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections import OrderedDict
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compile import CompileCache, signature
 from .._errors import AeroderivError
 from ._cost import cost as _cost
 from ._cost import residuals as _residuals
 from ._gd import GdConfig, gd_algorithm
 from ._jaxopt_adapter import LbfgsConfig, NcgConfig, lbfgs_algorithm, ncg_algorithm
-from ._loop import RUNNING, advance, drive_chunks, final_status, num_snapshots, start
+from ._loop import (
+    RUNNING,
+    compile_programs,
+    drive_chunks,
+    final_status,
+    member_programs,
+    snapshot_iters,
+)
 from ._optx import BfgsConfig, LmConfig, bfgs_algorithm, lm_algorithm
 from ._scg import ScgConfig, scg_algorithm
-from ._status import Status, status_message
+from ._status import status_message, status_ok
 
 __all__ = ["train", "TrainResult", "ProgressInfo", "METHODS", "BATCH_MODES", "method_config"]
 
@@ -96,10 +103,10 @@ class TrainResult(NamedTuple):
 
     @property
     def ok(self) -> np.ndarray:
-        """True where the run ended normally: CONVERGED, MAX_STEPS, or STALLED (the cost cannot
-        fall further at this precision: the best the dtype allows)."""
-        good = (int(Status.CONVERGED), int(Status.MAX_STEPS), int(Status.STALLED))
-        return np.isin(self.status, good)
+        """True where the run is ok (:func:`status_ok`): a normal end - CONVERGED, MAX_STEPS,
+        STALLED (the cost cannot fall further at this precision: the best the dtype allows) -
+        or INTERRUPTED (the last completed chunk's iterate); False for a failure."""
+        return status_ok(self.status)
 
 
 def method_config(method: str, **options):
@@ -145,43 +152,26 @@ def _vmapped(fn, batch, lead_axes):
 
 
 def _programs(method, config, batch, max_iters, keep_every):
-    def start_member(params, Xn, Y, gain):
-        return start(_algorithm(method, config, Xn, Y, gain), params, max_iters, keep_every)
-
-    def advance_member(carry, k_stop, Xn, Y, gain):
-        return advance(_algorithm(method, config, Xn, Y, gain), carry, k_stop, keep_every)
-
+    start_member, advance_member = member_programs(
+        lambda Xn, Y, gain: _algorithm(method, config, Xn, Y, gain), max_iters, keep_every
+    )
     start_b = _vmapped(start_member, batch, (0,))
     advance_b = _vmapped(advance_member, batch, (0, None))
     return jax.jit(start_b), jax.jit(advance_b)
 
 
-_COMPILED: OrderedDict = OrderedDict()
-_COMPILED_MAX = 16
-
-
-def _signature(tree):
-    leaves, treedef = jax.tree_util.tree_flatten(tree)
-    return treedef, tuple((x.shape, str(x.dtype)) for x in leaves)
+_CACHE = CompileCache()
 
 
 def _compiled(method, config, batch, max_iters, keep_every, params, Xn, Y, gain):
     """(start, advance) executables, compiled once per problem signature; and compile time."""
-    key = (method, config, batch, max_iters, keep_every, _signature((params, Xn, Y, gain)))
-    if key in _COMPILED:
-        _COMPILED.move_to_end(key)
-        return _COMPILED[key], 0.0
-    t0 = time.perf_counter()
-    start_fn, advance_fn = _programs(method, config, batch, max_iters, keep_every)
-    start_c = start_fn.lower(params, Xn, Y, gain).compile()
-    carry_shape = jax.eval_shape(start_fn, params, Xn, Y, gain)
-    k_shape = jax.ShapeDtypeStruct((), jnp.int32)
-    advance_c = advance_fn.lower(carry_shape, k_shape, Xn, Y, gain).compile()
-    seconds = time.perf_counter() - t0
-    _COMPILED[key] = (start_c, advance_c)
-    while len(_COMPILED) > _COMPILED_MAX:
-        _COMPILED.popitem(last=False)
-    return (start_c, advance_c), seconds
+    key = (method, config, batch, max_iters, keep_every, signature((params, Xn, Y, gain)))
+
+    def build():
+        start_fn, advance_fn = _programs(method, config, batch, max_iters, keep_every)
+        return compile_programs(start_fn, advance_fn, params, (Xn, Y, gain))
+
+    return _CACHE.get(key, build)
 
 
 # ----------------------------------------------------------------------------- checks
@@ -389,9 +379,7 @@ def train(
     s = carry.state
     k_h = np.asarray(s.k)
     status_h = np.asarray(final_status(s.status, k_h, max_iters, interrupted))
-    snap_iters = None
-    if keep_every is not None:
-        snap_iters = np.arange(num_snapshots(max_iters, keep_every)) * keep_every
+    snap_iters = snapshot_iters(max_iters, keep_every)
     return TrainResult(
         params=s.params,
         cost=np.asarray(s.cost),
