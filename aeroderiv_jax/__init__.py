@@ -27,3 +27,34 @@ from .flight import load_paper_flight as load_paper_flight
 from .flight import read_attas as read_attas
 from .flight import read_csv as read_csv
 from .flight import write_csv as write_csv
+
+# What a notebook user reaches for first, loaded on first use (PEP 562) so that ``import
+# aeroderiv_jax`` and every CLI call stay quick: the subpackages (``aeroderiv_jax.train.train``,
+# ``aeroderiv_jax.study.study``, ``aeroderiv_jax.discover.discover``, ...) and the everyday
+# functions. The training, study and discovery entry points keep their subpackage's name, so
+# ``import aeroderiv_jax.train as T`` still gives the package.
+_SUBPACKAGES = ("derivs", "discover", "explore", "fitting", "flight", "nn", "report", "reproduce",
+                "sim", "study", "train")
+_LAZY = {
+    "pdm": "derivs", "pdm_hessian": "derivs", "pdm_seeds": "derivs", "delta_method": "derivs",
+    "results_table": "derivs", "check_chain_rule": "derivs",
+    "FitConfig": "fitting", "fit_flight": "fitting", "seed_keys": "fitting",
+    "StudyConfig": "study", "TrainResult": "train", "Status": "train",
+    "simulate_flight": "sim",
+}
+
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f"{__name__}.{name}")
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_SUBPACKAGES) | set(_LAZY))

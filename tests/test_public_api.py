@@ -12,6 +12,59 @@ TOP = {
 }
 
 
+#: loaded on first use (the module's __getattr__), so that importing the package stays quick
+LAZY = {"pdm", "pdm_hessian", "pdm_seeds", "delta_method", "results_table", "check_chain_rule",
+        "FitConfig", "fit_flight", "seed_keys", "StudyConfig", "TrainResult", "Status",
+        "simulate_flight"}
+SUBPACKAGES = {"derivs", "discover", "explore", "fitting", "flight", "nn", "report", "reproduce",
+               "sim", "study", "train"}
+
+
+def test_lazy_top_level_names_are_the_subpackages_objects():
+    import aeroderiv_jax as ad
+    import aeroderiv_jax.derivs
+    import aeroderiv_jax.fitting
+    import aeroderiv_jax.study
+    import aeroderiv_jax.train as T
+
+    assert (LAZY | SUBPACKAGES) <= set(dir(ad))
+    assert ad.pdm is aeroderiv_jax.derivs.pdm and ad.fit_flight is aeroderiv_jax.fitting.fit_flight
+    assert ad.StudyConfig is aeroderiv_jax.study.StudyConfig
+    # the entry points keep their subpackage's name: the package, not a function, is what
+    # ``import aeroderiv_jax.train as T`` gives
+    assert ad.train is T and callable(T.train) and callable(ad.study.study)
+    assert callable(ad.discover.discover)
+    for name in SUBPACKAGES:
+        assert importlib.import_module(f"aeroderiv_jax.{name}") is getattr(ad, name)
+    with pytest.raises(AttributeError):
+        ad.no_such_name
+
+
+def test_import_does_not_load_the_heavy_subpackages():
+    import subprocess
+    import sys
+
+    code = ("import sys, aeroderiv_jax; "
+            "print(sorted(m for m in ('aeroderiv_jax.study', 'aeroderiv_jax.discover', "
+            "'aeroderiv_jax.reproduce', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_train_names_exactly():
+    import aeroderiv_jax.train as T
+
+    assert set(T.__all__) == {
+        "Algorithm", "BATCH_MODES", "BfgsConfig", "FAILED_STATUSES", "GdConfig", "GdState",
+        "LbfgsConfig", "LmConfig", "METHODS", "NORMAL_END", "NcgConfig", "OK_STATUSES",
+        "ProgressInfo", "RunOutput", "ScgConfig", "ScgState", "Status", "TrainResult", "bfgs_run",
+        "cost", "default_gtol", "gd_init", "gd_run", "gd_step", "lbfgs_run", "lm_run",
+        "method_config", "ncg_run", "residuals", "scg_init", "scg_run", "scg_step",
+        "status_failed", "status_message", "status_ok", "train",
+    }
+    assert all(hasattr(T, n) for n in T.__all__)
+
+
 def test_top_level_names():
     import aeroderiv_jax as ad
 
@@ -33,7 +86,14 @@ def test_top_level_names():
     ("aeroderiv_jax.flight", ["FlightData", "read_csv", "write_csv", "read_attas", "read_hfb320",
                               "coefficients_from_raw", "load_paper_flight"]),
     ("aeroderiv_jax.sim", ["simulate_flight", "simulate", "linear_model", "attas_aero", "paper_sequence"]),
-    ("aeroderiv_jax.report", ["table2_markdown", "results_markdown"]),
+    ("aeroderiv_jax.report", ["table2_markdown", "results_markdown", "fit_results", "write_fit_results",
+                              "study_results", "write_study_results", "stacked_axes"]),
+    ("aeroderiv_jax.reproduce", ["run_reproduction", "paper_checks", "write_reproduction",
+                                 "ReproduceConfig", "twin_noise_floor", "simulated_twin"]),
+    ("aeroderiv_jax.explore", ["derivative_maps", "hessian_maps", "term_consistency",
+                               "derivative_envelope", "derivative_surface", "fig_terms"]),
+    ("aeroderiv_jax.fitting", ["FitConfig", "FitResult", "fit_flight", "parse_arch",
+                               "init_study_params", "seed_keys"]),
     ("aeroderiv_jax.discover", ["discover", "write_report"]),
     ("aeroderiv_jax.study", ["study", "StudyConfig", "seed_keys", "seed_mesh", "seed_statistics"]),
 ])

@@ -23,7 +23,7 @@ from jaxtyping import Array, Float, PyTree
 
 from .._errors import AeroderivError
 from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm
-from ._scg import bind_args
+from ._loop import bind_args
 from ._status import Status
 
 __all__ = ["GdConfig", "GdState", "gd_init", "gd_step", "gd_run", "gd_algorithm"]

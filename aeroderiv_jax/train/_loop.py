@@ -46,6 +46,7 @@ __all__ = [
     "final_status",
     "drive_chunks",
     "run_algorithm",
+    "bind_args",
     "default_gtol",
     "gradient_tolerance",
     "tree_all_finite",
@@ -235,6 +236,15 @@ def drive_chunks(advance_to: Callable, carry, max_iters: int, chunk: int, *, run
         if bar is not None:
             bar.close()
     return carry, interrupted
+
+
+def bind_args(fun, args):
+    """The one-argument cost of a run: ``fun`` itself when ``args`` is None, else
+    ``params -> fun(params, args)``, with ``args`` (the data) traced arguments of the jitted run
+    rather than constants baked into its program (optimistix's ``fn(y, args)`` convention)."""
+    if args is None:
+        return fun
+    return lambda params: fun(params, args)
 
 
 def run_algorithm(algorithm: Algorithm, params, max_iters: int) -> RunOutput:

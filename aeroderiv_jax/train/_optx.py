@@ -34,7 +34,7 @@ from jaxtyping import Array, Float, PyTree
 
 from .._errors import AeroderivError
 from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm, tree_all_finite
-from ._scg import bind_args
+from ._loop import bind_args
 from ._status import Status
 
 __all__ = [

@@ -69,10 +69,10 @@ from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, PyTree
 
 from .._errors import AeroderivError
-from ._loop import RUNNING, Algorithm, RunOutput, gradient_tolerance, run_algorithm
+from ._loop import Algorithm, RUNNING, RunOutput, bind_args, gradient_tolerance, run_algorithm
 from ._status import Status
 
-__all__ = ["ScgConfig", "ScgState", "scg_init", "scg_step", "scg_run", "scg_algorithm", "bind_args"]
+__all__ = ["ScgConfig", "ScgState", "scg_init", "scg_step", "scg_run", "scg_algorithm"]
 
 HVP_MODES = ("fd", "exact")
 STEP8_NORMS = ("old", "new")
@@ -272,15 +272,6 @@ def scg_algorithm(fun, config: ScgConfig = ScgConfig()) -> Algorithm:
         init=lambda params: scg_init(fun, params, config),
         step=lambda state: scg_step(fun, state, config),
     )
-
-
-def bind_args(fun, args):
-    """The one-argument cost of a run: ``fun`` itself when ``args`` is None, else
-    ``params -> fun(params, args)``, with ``args`` (the data) traced arguments of the jitted run
-    rather than constants baked into its program (optimistix's ``fn(y, args)`` convention)."""
-    if args is None:
-        return fun
-    return lambda params: fun(params, args)
 
 
 @functools.partial(jax.jit, static_argnames=("fun", "config", "max_iters"))
