@@ -1,45 +1,5 @@
-"""The equation-error method (EEM): ordinary least squares of the paper's Eqs. 1-3.
-
-Each coefficient is regressed on a constant and the chosen channels, e.g. (Eqs. 1-3)
-
-    CY = CY_0 + CY_beta beta + CY_p p* + CY_r r* + CY_da da + CY_dr dr    (and Cl, Cn alike),
-
-all outputs in one least-squares solve (one QR factorisation of the regressor matrix X).
-Reported per parameter: the estimate, its standard error from the residual variance
-s^2 = |v|^2 / (N - n_p), i.e. the Cramer-Rao bound of this non-statistical method,
-sqrt(s^2 [(X^T X)^-1]_jj), and RSTD = 100 sigma / |estimate| (Eq. 25, with the absolute value).
-Per output: R^2 = 1 - |v|^2 / |z - mean(z)|^2 and the residual time history; for the regressors
-their correlation matrix (collinearity shows as |r| near 1).
-
-Real flight-data residuals are coloured (autocorrelated); the white-noise bound is then too
-small. ``colored=True`` adds the correction of Morelli & Klein (*Aircraft System
-Identification: Theory and Practice*, ch. 5): Cov = (X^T X)^-1 [sum_i sum_j x_i R_vv(i - j)
-x_j^T] (X^T X)^-1, with R_vv(k) = (1/N) sum_i v_i v_(i+k) the residual autocorrelation within
-each manoeuvre segment (pairs never span two segments). ``max_lag=None`` sums all lags, as
-Morelli & Klein do; ``max_lag=L`` weights lag k by the Bartlett window 1 - k/(L+1) and drops
-lags beyond L (Newey & West), which keeps the matrix positive semi-definite. Both are biased
-low when a record holds few correlation times (the residuals' autocorrelation is estimated from
-the same short record); the all-lag sum is worst for the constant term.
-
-Identifiability on the flight at hand. A least-squares fit always returns numbers; whether the
-flight can determine them is another matter (an elevator-only flight says little about Cl_dr).
-:func:`eem` flags, per parameter (``EemResult.flags``, ``eem_table(...)["EEM"][key]["flags"]``):
-
-* ``"excitation"``: the regressor barely varies on this flight: its standard deviation is below
-  ``EXCITATION_MIN`` (1/3) of its reference standard deviation, ``EXCITATION_REFERENCE``: that of
-  the same channel on the paper's ATTAS records (fAttasElv1 + fAttasAil1 + fAttasRud1, 2128
-  samples: an elevator 3-2-1-1, a bank-to-bank and a rudder doublet, flights designed to excite
-  each axis). Channels without a reference (or ``excitation_reference=None``) are not checked;
-  pass your own dict for another aircraft or manoeuvre design;
-* ``"rstd"``: the bound is large against the estimate: RSTD > ``RSTD_MAX_PCT`` (50%), i.e. the
-  estimate is less than two standard errors from zero (constants included);
-* ``"correlation"``: the regressor is correlated with another one above ``CORRELATION_MAX`` (0.9
-  in absolute value), so the fit cannot separate their effects.
-
-The numerical core (:func:`eem_fit`) is a pure JAX function of arrays; :func:`eem` picks the
-named channels of a :class:`FlightData` (or a mapping of arrays), checks them and calls it.
-Precision follows JAX's configuration: enable float64 (the CLI does) for table-grade digits.
-"""
+"""The equation-error least squares: the fit, its Cramer-Rao bounds (white or coloured), and
+:func:`eem` on the named channels of a flight (see the package docstring)."""
 
 from __future__ import annotations
 
@@ -52,44 +12,18 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
 
-from ._errors import AeroderivError
-from ._keys import derivative_key
-from .flight import FlightData
+from .._errors import AeroderivError
+from .._keys import derivative_key
+from ..flight import FlightData
+from ._identifiability import EXCITATION_REFERENCE, identifiability
 
-__all__ = [
-    "EemResult",
-    "eem",
-    "eem_fit",
-    "eem_table",
-    "eem_longitudinal",
-    "colored_covariance",
-    "LATERAL_OUTPUTS",
-    "LATERAL_REGRESSORS",
-    "LONGITUDINAL_MODELS",
-    "EXCITATION_REFERENCE",
-    "EXCITATION_MIN",
-    "RSTD_MAX_PCT",
-    "CORRELATION_MAX",
-    "identifiability",
-    "flag_codes",
-]
+__all__ = ["EemResult", "eem", "eem_fit", "eem_longitudinal", "colored_covariance",
+           "LATERAL_OUTPUTS", "LATERAL_REGRESSORS", "LONGITUDINAL_MODELS"]
 
 LATERAL_OUTPUTS = ("CY", "Cl", "Cn")
 LATERAL_REGRESSORS = ("beta", "pstar", "rstar", "da", "dr")
 # the longitudinal sanity check: CD, CL on (1, alpha); Cm on (1, alpha, q*, de)
 LONGITUDINAL_MODELS = ((("CD", "CL"), ("alpha",)), (("Cm",), ("alpha", "qstar", "de")))
-
-# Standard deviation of each regressor on the paper's ATTAS records (load_paper_flight(): Elv1 +
-# Ail1 + Rud1 through the paper's chain; rad, or nondimensional for p*, q*, r*): the excitation of
-# flights designed for identification (tests/test_eem_identifiability.py recomputes them).
-EXCITATION_REFERENCE = MappingProxyType({
-    "alpha": 1.21e-2, "qstar": 2.96e-4, "de": 1.05e-2,
-    "beta": 1.64e-2, "pstar": 8.88e-3, "rstar": 2.19e-3, "da": 4.66e-2, "dr": 1.04e-2,
-})
-EXCITATION_MIN = 1.0 / 3.0  # flag a regressor whose std is below this fraction of the reference
-RSTD_MAX_PCT = 50.0  # flag an estimate whose RSTD exceeds this (%)
-CORRELATION_MAX = 0.9  # flag a regressor pair correlated above this (absolute value)
-FLAG_CODES = {"excitation": "E", "rstd": "R", "correlation": "C"}
 
 
 class EemResult(NamedTuple):
@@ -366,111 +300,9 @@ def eem(
     )
 
 
-def identifiability(X, regressors, outputs, params, rstd_pct, excitation_reference=EXCITATION_REFERENCE,
-                    label: str = "eem"):
-    """The identifiability flags of a fit (module docstring); NumPy, for the result record.
-
-    X: (N, n_r) regressors; rstd_pct: (outputs, params). Returns (std (n_r,), reference std
-    (n_r,), excitation ratio (n_r,), flags {derivative key: ((criterion, message), ...)},
-    correlated pairs ((a, b, r), ...)).
-    """
-    X = np.asarray(X, float)
-    regressors, outputs, params = tuple(regressors), tuple(outputs), tuple(params)
-    if excitation_reference is not None and not isinstance(excitation_reference, Mapping):
-        raise AeroderivError(f"{label}: excitation_reference must be a dict channel -> std or None")
-    ref = dict(excitation_reference or {})
-    for c, v in ref.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not np.isfinite(v) or v <= 0:
-            raise AeroderivError(f"{label}: excitation_reference[{c!r}] must be a positive number, got {v!r}")
-    std = X.std(axis=0) if X.shape[1] else np.zeros(0)
-    ref_std = np.array([float(ref[c]) if c in ref else np.nan for c in regressors])
-    ratio = std / ref_std if len(regressors) else np.zeros(0)
-    pairs = []
-    if X.shape[1] > 1:
-        cr = np.corrcoef(X, rowvar=False)
-        for i in range(len(regressors)):
-            for j in range(i + 1, len(regressors)):
-                if abs(cr[i, j]) > CORRELATION_MAX:
-                    pairs.append((regressors[i], regressors[j], float(cr[i, j])))
-    reg_msgs: dict[str, list[tuple[str, str]]] = {c: [] for c in regressors}
-    for j, c in enumerate(regressors):
-        if np.isfinite(ratio[j]) and ratio[j] < EXCITATION_MIN:
-            reg_msgs[c].append(("excitation", f"{c} barely varies on this flight (std {std[j]:.3g}, "
-                                f"{ratio[j]:.2f} of its reference {ref[c]:.3g}; flagged below "
-                                f"{EXCITATION_MIN:.2f})"))
-    for a, b, r in pairs:
-        reg_msgs[a].append(("correlation", f"{a} and {b} correlated (r = {r:+.3f}, |r| > {CORRELATION_MAX:g})"))
-        reg_msgs[b].append(("correlation", f"{a} and {b} correlated (r = {r:+.3f}, |r| > {CORRELATION_MAX:g})"))
-    flags: dict[str, tuple[str, ...]] = {}
-    for i, coef in enumerate(outputs):
-        for j, p in enumerate(params):
-            msgs = list(reg_msgs.get(p, ())) if p != "0" else []
-            v = float(rstd_pct[i, j])
-            if not v <= RSTD_MAX_PCT:
-                msgs.append(("rstd", f"RSTD {v:.3g}% > {RSTD_MAX_PCT:g}%"))
-            if msgs:
-                flags[derivative_key(coef, p)] = tuple(msgs)
-    return std, ref_std, ratio, flags, tuple(pairs)
-
-
-def flag_codes(result: "EemResult", key: str) -> list[str]:
-    """The criteria met by derivative ``key`` of ``result``: a list of "excitation", "rstd",
-    "correlation" (empty when none)."""
-    return [code for code, _ in (result.flags or {}).get(key, ())]
-
 
 def eem_longitudinal(flight: FlightData, *, colored: bool = False) -> list[EemResult]:
     """The longitudinal sanity check: CD, CL on (1, alpha) and Cm on (1, alpha, q*, de)."""
     return [eem(flight, outs, regs, colored=colored) for outs, regs in LONGITUDINAL_MODELS]
 
 
-def eem_table(result: EemResult | Sequence[EemResult]) -> dict:
-    """``{"EEM": {"CY_0": {"avg", "std", "rstd_pct", "flags"}, ...}, "R2": {coef: value},
-    "identifiability": {...}}``.
-
-    Keys as :func:`aeroderiv_jax._keys.derivative_key` ("CY_beta", "Cl_p", "Cm_q"); several
-    results are merged in order. ``flags``: the identifiability criteria the estimate meets
-    ("excitation", "rstd", "correlation"; module docstring), empty when none. ``identifiability``:
-    the criteria (``criteria``), per regressor its std, reference std and their ratio
-    (``regressors``), the correlated pairs (``correlated_pairs``) and, per flagged derivative, the
-    messages (``flagged``).
-    """
-    results = [result] if isinstance(result, EemResult) else list(result)
-    table: dict = {"EEM": {}, "R2": {}}
-    ident: dict = {
-        "criteria": {
-            "excitation_min": EXCITATION_MIN,
-            "excitation": "regressor std on this flight / its reference std (the paper's ATTAS records)",
-            "rstd_max_pct": RSTD_MAX_PCT,
-            "correlation_max": CORRELATION_MAX,
-        },
-        "regressors": {},
-        "correlated_pairs": [],
-        "flagged": {},
-    }
-    for res in results:
-        for i, coef in enumerate(res.outputs):
-            for j, p in enumerate(res.params):
-                key = derivative_key(coef, p)
-                table["EEM"][key] = {
-                    "avg": float(res.theta[i, j]),
-                    "std": float(res.std_error[i, j]),
-                    "rstd_pct": float(res.rstd_pct[i, j]),
-                    "flags": flag_codes(res, key),
-                }
-                if res.flags and key in res.flags:
-                    ident["flagged"][key] = [m for _, m in res.flags[key]]
-            table["R2"][coef] = float(res.r2[i])
-        if res.regressor_std is not None:
-            for j, c in enumerate(res.regressors):
-                ratio = float(res.excitation[j])
-                ident["regressors"][c] = {
-                    "std": float(res.regressor_std[j]),
-                    "reference_std": float(res.reference_std[j]) if np.isfinite(ratio) else None,
-                    "excitation": ratio if np.isfinite(ratio) else None,
-                }
-        for a, b, r in res.correlated_pairs:
-            if not any(set(e["pair"]) == {a, b} for e in ident["correlated_pairs"]):
-                ident["correlated_pairs"].append({"pair": [a, b], "r": r})
-    table["identifiability"] = ident
-    return table
