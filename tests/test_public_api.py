@@ -16,8 +16,8 @@ TOP = {
 LAZY = {"pdm", "pdm_hessian", "pdm_seeds", "delta_method", "results_table", "check_chain_rule",
         "FitConfig", "fit_flight", "seed_keys", "StudyConfig", "TrainResult", "Status",
         "simulate_flight"}
-SUBPACKAGES = {"derivs", "discover", "explore", "fitting", "flight", "nn", "report", "reproduce",
-               "sim", "study", "train"}
+SUBPACKAGES = {"derivs", "discover", "explore", "fitting", "flight", "nn", "oem", "report",
+               "reproduce", "sim", "study", "train"}
 
 
 def test_lazy_top_level_names_are_the_subpackages_objects():
@@ -92,6 +92,9 @@ def test_top_level_names():
                                  "ReproduceConfig", "twin_noise_floor", "simulated_twin"]),
     ("aeroderiv_jax.explore", ["derivative_maps", "hessian_maps", "term_consistency",
                                "derivative_envelope", "derivative_surface", "fig_terms"]),
+    ("aeroderiv_jax.oem", ["oem", "OemModel", "OemResult", "oem_data", "lateral", "lateral_pr",
+                           "short_period", "hfb320_longitudinal", "tc01_data", "tc04_data",
+                           "output_sensitivities", "simulate_outputs"]),
     ("aeroderiv_jax.fitting", ["FitConfig", "FitResult", "fit_flight", "parse_arch",
                                "init_study_params", "seed_keys"]),
     ("aeroderiv_jax.discover", ["discover", "write_report"]),
