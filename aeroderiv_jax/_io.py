@@ -28,6 +28,8 @@ __all__ = [
     "atomic_write_json",
     "atomic_savefig",
     "prepare_output_dir",
+    "remove_created_dirs_if_empty",
+    "written_files",
     "sha256_file",
     "provenance",
     "to_jsonable",
@@ -43,6 +45,15 @@ def _new_file_mode(path: Path) -> int:
         mask = os.umask(0)
         os.umask(mask)
         return 0o666 & ~mask
+
+
+#: Every file the atomic writers finished in this process, in order (:func:`written_files`).
+_WRITTEN: list[Path] = []
+
+
+def written_files() -> list[Path]:
+    """The files written (completely) by the atomic writers of this process so far."""
+    return list(_WRITTEN)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -61,6 +72,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+        _WRITTEN.append(path)
     except BaseException:
         try:
             os.unlink(tmp)
@@ -137,11 +149,18 @@ def atomic_savefig(fig, path: str | os.PathLike, **kwargs) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
+#: Directories that :func:`prepare_output_dir` created in this process (the topmost new one of
+#: each call), so that a run that ends before writing anything can take them away again.
+_CREATED_DIRS: list[Path] = []
+
+
 def prepare_output_dir(path: str | os.PathLike, *, force: bool = False) -> Path:
     """Create an output directory; refuse to reuse a non-empty one unless `force`.
 
     With `force` the directory is kept and files in it are replaced one by one as they are
-    written (atomically); nothing else in it is deleted.
+    written (atomically); nothing else in it is deleted. A directory created here is
+    remembered: :func:`remove_created_dirs_if_empty` removes it again while it is still empty
+    (the command line does so when a run fails or is interrupted before it wrote a result).
     """
     path = Path(path)
     if path.exists():
@@ -151,8 +170,33 @@ def prepare_output_dir(path: str | os.PathLike, *, force: bool = False) -> Path:
             raise AeroderivError(
                 f"{path}: output directory exists and is not empty (use --force to overwrite)"
             )
+    top = path
+    while not top.parent.exists() and top.parent != top:
+        top = top.parent
+    new = not top.exists()
     path.mkdir(parents=True, exist_ok=True)
+    if new:
+        _CREATED_DIRS.append(top)
     return path
+
+
+def remove_created_dirs_if_empty() -> list[Path]:
+    """Remove the directories :func:`prepare_output_dir` created in this process and that hold
+    no file (empty sub-directories it made on the way count as empty); returns those removed.
+    A directory that holds anything stays as it is."""
+    removed = []
+    while _CREATED_DIRS:
+        top = _CREATED_DIRS.pop()
+        try:
+            dirs = [top, *(p for p in top.rglob("*"))]
+            if any(not p.is_dir() or p.is_symlink() for p in dirs):
+                continue
+            for d in sorted(dirs, key=lambda p: len(p.parts), reverse=True):
+                d.rmdir()
+            removed.append(top)
+        except OSError:
+            continue
+    return removed
 
 
 def sha256_file(path: str | os.PathLike) -> str:

@@ -17,7 +17,7 @@ from .._errors import AeroderivError
 from .._version import __version__
 
 # subcommand modules, in the order --help lists them
-_COMMANDS = ("simulate", "data", "eem", "fit", "derive", "reproduce", "study", "discover")
+_COMMANDS = ("simulate", "data", "eem", "fit", "derive", "reproduce", "study", "discover", "oem")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,12 +46,127 @@ def _enable_x64(args) -> None:
         jax.config.update("jax_enable_x64", True)
 
 
+class _Interrupts:
+    """Ctrl-C under the command line: a KeyboardInterrupt, raised where the project's own code
+    runs. While JAX traces, lowers or compiles (its frames are innermost on the stack) the
+    interrupt is held back and raised as soon as control is back in a project frame (the way a
+    debugger stops: a trace function on those frames), so that it never lands inside JAX's
+    compilation machinery. Inside the training driver (``drive_chunks``), which ends a run
+    cleanly at the last finished chunk, it is raised at once."""
+
+    def __init__(self):
+        self.previous = None
+        self.held = False
+
+    @staticmethod
+    def _roots() -> tuple[str, ...]:
+        import os
+
+        roots = []
+        for name in ("jax", "jaxlib"):
+            m = sys.modules.get(name)
+            if m is not None and getattr(m, "__file__", None):
+                roots.append(os.path.dirname(m.__file__) + os.sep)
+        return tuple(roots)
+
+    def handler(self, signum, frame):
+        import os
+
+        roots = self._roots()
+        stack, f = [], frame
+        while f is not None:
+            if f.f_code.co_name == "drive_chunks" and \
+                    f.f_code.co_filename.endswith(os.path.join("train", "_loop.py")):
+                raise KeyboardInterrupt  # the driver keeps the last finished chunk
+            stack.append(f)
+            f = f.f_back
+        in_jax = [i for i, f in enumerate(stack) if roots and f.f_code.co_filename.startswith(roots)]
+        if not in_jax:
+            raise KeyboardInterrupt
+        pkg = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
+        # the project frames that called into JAX (outside its outermost frame)
+        ours = [f for f in stack[in_jax[-1] + 1:] if f.f_code.co_filename.startswith(pkg)]
+        if not ours:
+            raise KeyboardInterrupt
+        if self.held:
+            return
+        self.held = True
+
+        def local(fr, event, arg):
+            sys.settrace(None)
+            for g in ours:
+                g.f_trace = None
+            self.held = False
+            raise KeyboardInterrupt
+
+        for g in ours:
+            g.f_trace = local
+        sys.settrace(lambda *a: None)  # only the frames above carry a (local) trace function
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self.handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+        if self.held:
+            sys.settrace(None)
+            self.held = False
+        return False
+
+    def ignore_more(self):
+        """After the first Ctrl-C: a second one must not break the one line of the first."""
+        import signal
+
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _interrupted_line(command: str, files) -> str:
+    if not files:
+        return f"aeroderiv {command}: interrupted before any result was written"
+    folders = sorted({str(p.parent) for p in files})
+    return (f"aeroderiv {command}: interrupted; the {len(files)} file(s) already written to "
+            f"{', '.join(folders)} are complete, the others were not written")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    """Run one command; returns its exit code (0 done, 2 bad input, 130 interrupted; a command
+    may define more, as ``reproduce`` does)."""
+    from .._io import remove_created_dirs_if_empty, written_files
+
+    command, rc = "?", 1
+    n_written = len(written_files())
+    with _Interrupts() as interrupts:
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            command = args.command or "?"
+            if not getattr(args, "func", None):
+                parser.print_help()
+                rc = 2
+            else:
+                rc = _run(args)
+        except KeyboardInterrupt:
+            interrupts.ignore_more()
+            rc = 130
+            print(_interrupted_line(command, written_files()[n_written:]), file=sys.stderr)
+        finally:
+            if rc != 0:  # a run that ends before writing a result takes away the folder it made
+                remove_created_dirs_if_empty()
+    return rc
+
+
+def _run(args) -> int:
     try:
         _enable_x64(args)
         with warnings.catch_warnings():
@@ -69,10 +184,6 @@ def main(argv: list[str] | None = None) -> int:
     except (IsADirectoryError, PermissionError) as e:
         print(f"aeroderiv {args.command}: error: {e.filename or e}: {e.strerror}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"aeroderiv {args.command}: interrupted (files already written are complete; "
-              "nothing half-written is left)", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # output piped into e.g. `head`
         import os
 

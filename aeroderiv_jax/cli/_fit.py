@@ -48,27 +48,49 @@ def register(sub):
     p.set_defaults(func=run)
 
 
+def check_channels(flight, inputs, outputs) -> None:
+    """Every --inputs / --outputs channel is in the flight, finite, before any work: one line
+    naming the option, the file and the channel."""
+    from .._errors import AeroderivError
+    from ..fitting import prepare_arrays
+
+    for what, names in (("inputs", inputs), ("outputs", outputs)):
+        try:
+            prepare_arrays(flight, names, names)
+        except AeroderivError as e:
+            raise AeroderivError(f"--{what}: {e}") from None
+
+
+def check_counts(args, *names) -> None:
+    from .._errors import AeroderivError
+
+    for name in names:
+        v = getattr(args, name)
+        if v < 1:
+            raise AeroderivError(f"--{name.replace('_', '-')} {v}: must be at least 1")
+
+
 def run(args) -> int:
     import jax.numpy as jnp
+    import numpy as np
 
-    from .._errors import AeroderivError
     from .._io import prepare_output_dir, provenance
     from ..fitting import FitConfig, fit_flight, parse_arch
     from ..flight import read_csv
     from ..report import fit_results, table2_markdown, write_fit_results
+    from ..report._fit_files import was_interrupted
 
     t0 = time.perf_counter()
-    for name in ("seeds", "iterations"):
-        if getattr(args, name) < 1:
-            raise AeroderivError(f"--{name} {getattr(args, name)}: must be at least 1")
+    check_counts(args, "seeds", "iterations")
     inputs, outputs = _names(args.inputs, "inputs"), _names(args.outputs, "outputs")
     parse_arch(args.arch, len(inputs), len(outputs))  # fail early on a bad --arch
     flight = read_csv(args.flight)
-    out = prepare_output_dir(args.output, force=args.force)
+    check_channels(flight, inputs, outputs)
     config = FitConfig(inputs=inputs, outputs=outputs, arch=args.arch, method=args.method,
                        iterations=args.iterations, seeds=args.seeds, seed=args.seed)
+    out = prepare_output_dir(args.output, force=args.force)
     print(f"{args.flight}: {flight.n_samples} samples; training {args.seeds} seed(s) of "
-          f"{args.arch} with {args.method} for {args.iterations} iterations")
+          f"{args.arch} with {args.method} for {args.iterations} iterations", flush=True)
     fit = fit_flight(flight, config, progress=True, dtype=jnp.float32 if args.float32 else None)
     prov = provenance(config=config.to_dict(), inputs=[args.flight], seeds=list(range(args.seeds)))
     records = fit_results(fit, flight, source=args.flight, provenance=prov)
@@ -78,6 +100,16 @@ def run(args) -> int:
     print(table2_markdown(tables, keys=list(doc["PDM"])))
     tr = fit.train
     print(f"training: {tr.message}; compile {tr.compile_seconds:.1f} s, run {tr.run_seconds:.1f} s")
+    print("fit on the training flight: " + ", ".join(
+        f"{k} RMS {v['rms']:.3g}, R^2 {v['r2']:.4f}" if v["r2"] is not None else f"{k} RMS {v['rms']:.3g}"
+        for k, v in doc["fit_quality"].items()))
     print(f"wrote {', '.join(p.name for p in paths)} to {out}/ "
-          f"in {time.perf_counter() - t0:.1f} s")
+          f"in {time.perf_counter() - t0:.1f} s", flush=True)
+    if was_interrupted(tr.status):
+        import sys
+
+        k = int(np.max(records["train.json"]["iterations"]))
+        print(f"aeroderiv fit: interrupted after {k} of {args.iterations} iterations; the results "
+              f"of the cut-short run are in {out}/, marked \"interrupted\": true", file=sys.stderr)
+        return 130
     return 0

@@ -31,6 +31,12 @@ def register(sub):
     p.add_argument("--chain", choices=("paper", "matched"), default="paper",
                    help="coefficient preprocessing: the paper's (default) or 'matched' (every signal "
                    "smoothed alike); the other one is fitted beside it with --compare-seeds seeds")
+    p.epilog = ("exit code: 0 when every criterion is met, or for a run shorter than the paper's "
+                "3000 iterations (its checks are reported, none decides); 1 when a full-length run "
+                "misses a criterion; 2 bad input; 130 interrupted. On the twin the criteria are the "
+                "PDM on the exact CG channels within 1% of the truth, the PDM through the matched "
+                "chain within 1% or the noise bound and SCG below GD; the other comparisons with "
+                "the truth are measurements.")
     p.add_argument("--compare-seeds", type=int, default=2,
                    help="PDM seeds for the other preprocessing chain (default 2; 0: its EEM only)")
     p.add_argument("--noise-draws", type=int, default=16,
@@ -56,6 +62,7 @@ def run(args) -> int:
     from .._errors import AeroderivError
     from .._io import prepare_output_dir, provenance
     from ..aircraft import ATTAS
+    from ..reproduce._checks import reproduction_outcome
     from ..reproduce import (
         MIN_NOISE_DRAWS,
         ReproduceConfig,
@@ -88,21 +95,31 @@ def run(args) -> int:
         table1_iterations=args.table1_iterations, joint=not args.no_joint, chain=args.chain,
         compare_seeds=min(args.compare_seeds, args.seeds), noise_draws=0 if fl.real else args.noise_draws,
     )
-    rep = run_reproduction(fl.flight, config, truth=fl.truth, exact_flight=fl.exact, other_flight=fl.other,
-                           noise_floor=fl.noise_floor)
+    from ..train import _loop
+
+    _loop.STOP_ON_INTERRUPT = True  # Ctrl-C ends the whole reproduction, not one of its runs
+    try:
+        rep = run_reproduction(fl.flight, config, truth=fl.truth, exact_flight=fl.exact,
+                               other_flight=fl.other, noise_floor=fl.noise_floor)
+    finally:
+        _loop.STOP_ON_INTERRUPT = False
     prov = provenance(config=config.to_dict() | {"attas": args.attas, "sim_seed": args.sim_seed},
                       inputs=fl.inputs, seeds=list(range(args.seeds)))
     summary = write_reproduction(rep, out, real=fl.real, provenance=prov, aircraft=ATTAS)
     checks = summary["paper_checks"]
+    outcome = reproduction_outcome(checks, config, real=fl.real)
     elapsed = time.perf_counter() - t0
+    for line in outcome["lines"]:  # what was reproduced and what not, first
+        print(line)
+    print()
     print((out / "table2.md").read_text())
     if rep.table1:
         print((out / "table1.md").read_text())
-    print(f"paper checks: {checks['n_checks'] - checks['n_failed']}/{checks['n_checks']} pass"
-          + ("" if checks["passed"] else " (see report.md)"))
-    if not fl.real:  # the twin: which chain and which criterion fail, at a glance
+    if not fl.real:  # the twin: each estimate against the truth, at a glance
         for (label, crit), (ok, n) in twin_check_counts(checks).items():
             print(f"  PDM ({label}): {ok}/{n} within {'1% of the truth' if crit == '1%' else '1% or the noise bound'}")
-    print(f"wrote {len(summary['files'])} files to {out}/")
+    for line in outcome["lines"][1:]:  # and again where the output ends
+        print(line)
+    print(f"wrote {len(summary['files'])} files to {out}/ (report.md: every check)")
     print(f"reproduce finished in {elapsed:.1f} s")
-    return 0
+    return outcome["exit_code"]

@@ -72,7 +72,12 @@ def run(args) -> int:
     config = StudyConfig(inputs=_names(args.inputs, "inputs"), outputs=_names(args.outputs, "outputs"),
                          arch=args.arch, method=args.method, iterations=args.iterations,
                          dtype="float32" if args.float32 else "float64", block=args.block)
+    from ..fitting import parse_arch
+    from ._fit import check_channels
+
+    parse_arch(args.arch, len(config.inputs), len(config.outputs))  # fail early on a bad --arch
     flight = read_csv(args.flight)
+    check_channels(flight, config.inputs, config.outputs)
     out = prepare_output_dir(args.output, force=args.force)
     import jax
 
@@ -102,8 +107,13 @@ def run(args) -> int:
             f"{r['key']} = {r['mean']:.4g} (+-{r['spread']:.2g}, {r['contribution_pct']:.0f}%)"
             for r in top) or "none"))
     paths = write_study_results(res, out, records=records)
-    for r in records["study.json"]["summary"][: len(config.inputs) + 1]:
-        if r["seeds_rstd_pct"] is not None:
+    rows = records["study.json"]["summary"]
+    if rows:
+        print(f"every derivative ({len(rows)}), spread over seeds and over samples:")
+    for r in rows:
+        if r["seeds_rstd_pct"] is None:
+            print(f"  {r['key']:>10s}: no spread (fewer than two ok seeds)")
+        else:
             print(f"  {r['key']:>10s}: AVG {r['seeds_avg']:+.4f}, RSTD over seeds {r['seeds_rstd_pct']:.2f} %, "
                   f"over samples {r['samples_rstd_pct_median']:.2f} %")
     print(f"wrote {', '.join(p.name for p in paths)} to {out}/ in {time.perf_counter() - t0:.1f} s")

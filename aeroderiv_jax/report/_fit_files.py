@@ -7,7 +7,13 @@ it, the training record); :func:`write_fit_results` writes them, atomically, wit
 
 derivatives.json: ``PDM``, ``delta``, ``EEM`` (and ``truth``) tables keyed by derivative name
 (``Cl_beta``: ``{"avg", "rstd_pct", ...}``), ``R2_EEM``, ``moment_ref_length_m`` (the reference
-length of Cl and Cn from the flight's aircraft sidecar, or null) and ``provenance``.
+length of Cl and Cn from the flight's aircraft sidecar, or null), ``fit_quality`` (RMS error
+and R^2 of the pooled network on the training flight, per output: what ``aeroderiv derive``
+compares a new flight with), ``interrupted`` and ``provenance``.
+
+``interrupted`` is true in every record (derivatives.json, train.json, the training record in
+model.npz), and the first line of derivatives.md says so, when the training was cut short by
+Ctrl-C: the results are those of the last completed chunk, not of the full run.
 
 train.json: ``method``, ``arch``, ``layout``, ``sizes``, per-member ``iterations``, ``status``,
 ``final_cost``, ``cost_history``, ``n_fun``, ``n_grad``, the status ``message``, compile and run
@@ -22,7 +28,47 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["moment_ref_length", "fit_provenance", "fit_results", "write_fit_results"]
+__all__ = ["moment_ref_length", "fit_provenance", "fit_results", "write_fit_results",
+           "was_interrupted", "interrupted_note", "prediction_quality"]
+
+
+def was_interrupted(status) -> bool:
+    """True when any member of a training ended INTERRUPTED (Ctrl-C between chunks)."""
+    from ..train import Status
+
+    return bool((np.asarray(status) == int(Status.INTERRUPTED)).any())
+
+
+def interrupted_note(iterations, max_iters: int) -> str:
+    """The first line of a Markdown result of a cut-short training."""
+    k = int(np.max(np.asarray(iterations)))
+    return (f"**Interrupted: the training was cut short by Ctrl-C after {k} of {max_iters} "
+            "iterations; these results are those of the last completed chunk.**\n\n")
+
+
+def prediction_quality(model, X, Y) -> dict:
+    """How well ``model`` (all its seeds pooled: the mean prediction) predicts the coefficients
+    ``Y`` from the regressors ``X``: per output ``{"rms": ..., "r2": ...}`` (R^2 = 1 - SSE/SST)."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..nn import predict_batch
+
+    Xj = jnp.asarray(X)
+    single = 3 if model.layout == "per_output" else 2
+    if np.ndim(model.params[0]) > single:  # a seed axis: the pooled model is the seeds' mean
+        per_seed = jax.vmap(lambda p: predict_batch(model.replace(params=p), Xj))(model.params)
+        pred = np.asarray(per_seed).mean(axis=0)
+    else:
+        pred = np.asarray(predict_batch(model, Xj))
+    Y = np.asarray(Y)
+    out = {}
+    for i, name in enumerate(model.outputs):
+        r = Y[:, i] - pred[:, i]
+        sst = float(np.sum((Y[:, i] - Y[:, i].mean()) ** 2))
+        out[name] = {"rms": float(np.sqrt(np.mean(r ** 2))),
+                     "r2": float(1.0 - np.sum(r ** 2) / sst) if sst > 0 else None}
+    return out
 
 
 def moment_ref_length(flight) -> float | None:
@@ -54,6 +100,7 @@ def fit_provenance(fit, source: str | os.PathLike | None = None) -> dict:
 def _train_record(fit, prov: dict) -> dict:
     tr = fit.train
     return {
+        "interrupted": was_interrupted(tr.status),
         "method": fit.config.method, "arch": fit.config.arch, "layout": fit.layout,
         "sizes": list(fit.sizes),
         "iterations": np.asarray(tr.iterations).tolist(), "status": np.asarray(tr.status).tolist(),
@@ -95,8 +142,13 @@ def fit_results(fit, flight, *, source: str | os.PathLike | None = None,
     if lref:
         head += f"Cl and Cn referred to {lref} m.\n\n"
     md = head + table2_markdown(results, keys=list(tabs["PDM"])) + "\n"
+    interrupted = was_interrupted(fit.train.status)
+    if interrupted:
+        md = interrupted_note(fit.train.iterations, fit.config.iterations) + md
     return {
-        "derivatives.json": results | {"R2_EEM": e["R2"], "moment_ref_length_m": lref, "provenance": prov},
+        "derivatives.json": {"interrupted": interrupted} | results | {
+            "R2_EEM": e["R2"], "fit_quality": prediction_quality(fit.model, fit.X, fit.Y),
+            "moment_ref_length_m": lref, "provenance": prov},
         "derivatives.md": md,
         "train.json": _train_record(fit, prov),
     }
@@ -123,5 +175,7 @@ def write_fit_results(fit, flight, out_dir: str | os.PathLike, *,
     train = records["train.json"]
     paths.append(save_model(out / "model.npz", fit.model,
                             training={k: v for k, v in train.items() if k != "cost_history"},
-                            extra={"provenance": train["provenance"]}))
+                            extra={"provenance": train["provenance"],
+                                   "fit_quality": records["derivatives.json"].get("fit_quality"),
+                                   "training_flight": records["derivatives.json"]["provenance"].get("inputs")}))
     return paths

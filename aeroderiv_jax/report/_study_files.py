@@ -99,7 +99,7 @@ def study_results(res, *, source: str | None = None, provenance: dict | None = N
     }
     if res.stats is not None:
         cfg = res.config
-        pairs = [(o, i) for o in cfg.outputs for i in cfg.inputs][: min(6, len(cfg.inputs) * len(cfg.outputs))]
+        pairs = [(o, i) for o in cfg.outputs for i in cfg.inputs]  # every derivative, one panel each
         records["seed_spread.png"] = fig_seed_spread(res)
         records["seed_bands.png"] = fig_seed_bands(res, pairs=pairs)
         if higher_order:

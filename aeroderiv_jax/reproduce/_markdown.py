@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..report import table2_markdown
-from ._checks import PAPER, lateral_big
+from ._checks import PAPER, lateral_big, reproduction_outcome
 from ._config import TABLE1_CHECKPOINTS, Reproduction, other_chain
 from ._noise import noise_sigmas
 
@@ -132,6 +132,11 @@ def _truth_markdown(rep: Reproduction) -> list[str]:
     return lines + [""]
 
 
+def _outcome_lines(lines: list[str]) -> list[str]:
+    """The outcome at the top of report.md: the first line in bold, the others as a list."""
+    return [f"**{lines[0]}**", "", *(f"- {ln}" for ln in lines[1:])]
+
+
 def report_markdown(rep: Reproduction, checks: dict, *, real: bool) -> str:
     """report.md: the data, Table 2, the chains, the truth (twin), Table 1, the architecture,
     the seeds, every paper check (:func:`paper_checks`) and the timings."""
@@ -139,10 +144,11 @@ def report_markdown(rep: Reproduction, checks: dict, *, real: bool) -> str:
     lines = [
         "# Reproduction of 'Neural Partial Differential Method' (DOI 10.2514/1.46053)",
         "",
+        *_outcome_lines(reproduction_outcome(acc, rep.config, real=real)["lines"]),
+        "",
         f"Data: {'real ATTAS records' if real else 'simulated ATTAS twin (known truth)'} ({rep.flight_name}, "
         f"{rep.X.shape[0]} samples).",
         chain_sentence(rep.config.chain, real),
-        f"Paper checks: {acc['n_checks'] - acc['n_failed']} of {acc['n_checks']} pass.",
         "",
         "## Table 2",
         "",
@@ -167,9 +173,15 @@ def report_markdown(rep: Reproduction, checks: dict, *, real: bool) -> str:
     for k, v in rep.seed_spread.items():
         sp = "-" if v["spread_pct"] is None else f"{v['spread_pct']:.2f}"
         lines.append(f"| {k} | {v['min']:.4f} | {v['max']:.4f} | {sp} |")
-    lines += ["", "## Checks", "", "| check | ok | detail |", "|---|---|---|"]
+    lines += ["", "## Checks", "",
+              "A criterion is what the reproduction must meet; a measurement states a finding "
+              "(on the twin: how far each estimate lies from the truth, against 1% and against "
+              "the noise bound) and fails nothing.", "",
+              "| check | role | met | detail |", "|---|---|---|---|"]
     for c in acc["checks"]:
-        lines.append(f"| {c['check']} | {'yes' if c['ok'] else '**no**'} | {c['detail']} |")
+        crit = c.get("role", "criterion") == "criterion"
+        met = "yes" if c["ok"] else ("**no**" if crit else "no")
+        lines.append(f"| {c['check']} | {c.get('role', 'criterion')} | {met} | {c['detail']} |")
     lines += ["", "## Timings (s)", ""]
     lines += [f"- {k}: {v:.1f}" for k, v in rep.timings.items()]
     return "\n".join(lines) + "\n"

@@ -201,6 +201,63 @@ def final_status(status, k, max_iters: int, interrupted: bool = False):
     return jnp.where(status == RUNNING, limit, status).astype(jnp.int32)
 
 
+class _PlainProgress:
+    """The progress of a stage as one plain line on a stderr that is no terminal (a log, a pipe):
+    its name and length when it starts, how far it got, the time and the last postfix when it
+    ends; no bar redraws."""
+
+    def __init__(self, total: int, desc: str):
+        import sys
+        import time
+
+        self.total, self.desc, self.n, self.postfix = total, desc, 0, ""
+        self.t0 = time.perf_counter()
+        self._write(f"{desc}: {total} iterations ... ")
+
+    @staticmethod
+    def _write(text: str) -> None:
+        import sys
+
+        try:
+            sys.stderr.write(text)
+            sys.stderr.flush()
+        except (OSError, ValueError):
+            pass
+
+    def update(self, n: int) -> None:
+        self.n += n
+
+    def set_postfix(self, **kw) -> None:
+        self.postfix = ", ".join(f"{k}={v}" for k, v in kw.items())
+
+    def close(self, interrupted: bool = False) -> None:
+        import time
+
+        end = "interrupted at" if interrupted else "done,"
+        tail = f", {self.postfix}" if self.postfix else ""
+        self._write(f"{end} {self.n}/{self.total} in {time.perf_counter() - self.t0:.1f} s{tail}\n")
+
+
+def _progress_bar(max_iters: int, desc: str):
+    import sys
+
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if not tty:
+        return _PlainProgress(max_iters, desc)
+    from tqdm import tqdm
+
+    return tqdm(total=max_iters, desc=desc, unit="it")
+
+
+#: True: a Ctrl-C in :func:`drive_chunks` propagates (KeyboardInterrupt) instead of ending the run
+#: at the last finished chunk; for a pipeline of many runs (``aeroderiv reproduce``) where a
+#: cut-short run must not feed the next stages.
+STOP_ON_INTERRUPT = False
+
+
 def drive_chunks(advance_to: Callable, carry, max_iters: int, chunk: int, *, running: Callable,
                  on_chunk: Callable | None = None, desc: str | None = None):
     """The host loop around compiled ``advance`` calls: chunk after chunk up to ``max_iters``.
@@ -208,33 +265,33 @@ def drive_chunks(advance_to: Callable, carry, max_iters: int, chunk: int, *, run
     ``advance_to(carry, k_next)`` continues the run to iteration ``k_next``; ``running(carry)``
     says whether any member still runs; ``on_chunk(carry, k, bar)`` (optional) sees each finished
     chunk, with the progress bar (None without one) for its postfix. ``desc`` given: a tqdm bar of
-    that name. A Ctrl-C (KeyboardInterrupt, also from ``on_chunk``) ends the loop with the last
-    finished chunk. Returns ``(carry, interrupted)``; :func:`final_status` then maps the members
-    still RUNNING.
+    that name on a terminal, else (a log, a pipe) one plain line for the stage. A Ctrl-C
+    (KeyboardInterrupt, also from ``on_chunk``) ends the loop with the last finished chunk
+    (or, with :data:`STOP_ON_INTERRUPT`, propagates). Returns ``(carry, interrupted)``; :func:`final_status` then maps the members still RUNNING.
     """
-    bar = None
-    if desc is not None:
-        from tqdm import tqdm
-
-        bar = tqdm(total=max_iters, desc=desc, unit="it")
+    bar = _progress_bar(max_iters, desc) if desc is not None else None
     interrupted = False
     k = 0
     try:
         while k < max_iters and running(carry):
             k_next = min(max_iters, k + chunk)
-            try:
-                carry = jax.block_until_ready(advance_to(carry, k_next))
-                if bar is not None:
-                    bar.update(k_next - k)
-                k = k_next
-                if on_chunk is not None:
-                    on_chunk(carry, k, bar)
-            except KeyboardInterrupt:
-                interrupted = True
-                break
+            new = jax.block_until_ready(advance_to(carry, k_next))
+            carry = new  # only a finished chunk replaces the carry
+            if bar is not None:
+                bar.update(k_next - k)
+            k = k_next
+            if on_chunk is not None:
+                on_chunk(carry, k, bar)
+    except KeyboardInterrupt:
+        interrupted = True
+        if STOP_ON_INTERRUPT:
+            raise
     finally:
         if bar is not None:
-            bar.close()
+            try:
+                bar.close(interrupted) if isinstance(bar, _PlainProgress) else bar.close()
+            except KeyboardInterrupt:
+                interrupted = True
     return carry, interrupted
 
 
