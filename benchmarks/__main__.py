@@ -42,6 +42,7 @@ BENCHMARKS = (
     ("chunking", "bench_chunking", "chunked training loop against one chunk"),
     ("pdm", "bench_pdm", "PDM against the delta method"),
     ("study", "bench_study", "multi-seed study throughput"),
+    ("oem", "bench_oem", "output error: jacfwd sensitivities against finite differences (TC01)"),
     ("end_to_end", "bench_end_to_end", "aeroderiv reproduce, wall time"),
 )
 

@@ -227,10 +227,10 @@ def oem(
             status = Status.CONVERGED
     seconds = time.perf_counter() - t0
     return _result(model, layout, data, np.asarray(p), y, S, R, F, it, history, status,
-                   colored, compile_s, seconds / max(it, 1))
+                   colored, compile_s, seconds / max(it, 1), tol)
 
 
-def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, compile_s, spi):
+def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, compile_s, spi, tol):
     names = layout.names
     cov = _crb._inverse(F) if np.all(np.isfinite(F)) else np.full_like(F, np.nan)
     crb = _crb.bounds(cov)
@@ -254,6 +254,14 @@ def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, co
         high_correlations=_crb.high_correlations(C, names), information=F,
         residuals=tuple(np.split(v, cuts)), y=tuple(np.split(y, cuts)), R=R,
         det_R=float(np.linalg.det(R)), iterations=it, cost_history=tuple(history),
-        status=status, message=status_message(status), crb_colored=crb_col,
+        status=status, message=_message(status, tol), crb_colored=crb_col,
         compile_seconds=compile_s, seconds_per_iteration=spi,
     )
+
+
+def _message(status, tol: float) -> str:
+    """The status in the words of this method: it converges on the change of det R, not on a
+    gradient norm as the trainer's runs do."""
+    if int(status) == int(Status.CONVERGED):
+        return f"det R changed by less than {tol:g} (relative) in the last iteration"
+    return status_message(status)

@@ -1,0 +1,168 @@
+"""Lateral-directional motion with nondimensional derivatives (Table 2's keys), the
+longitudinal motion taken as measured, built from an aircraft description.
+
+States beta (rad), p, r (rad/s), phi (rad); inputs da, dr (rad), V (m/s), alpha, theta (rad),
+q (rad/s), qbar (Pa), ax, az (specific force at the CG, m/s^2, gravity not included),
+thrust = T_l + T_r and thrust_diff = T_l - T_r (N); outputs beta, p, r, phi, ay (m/s^2).
+
+With p* = p b/(2V), r* = r b/(2V) (b the full span) and, for C in CY, Cl, Cn,
+
+    C = C_0 + C_beta beta + C_p p* + C_r r* + C_da da + C_dr dr,
+
+the aerodynamic force and moments (Cl, Cn about the aerodynamic reference point r_arp, on the
+aircraft's lateral reference length l; the convention of :mod:`aeroderiv_jax.sim._eom` and of the
+coefficient preprocessing) are F = (m ax - T, qbar S CY, m az) and, about the CG,
+
+    L = qbar S l Cl + (r_arp x F)_x,   N = qbar S l Cn + (r_arp x F)_z + engine_y (T_l - T_r).
+
+Equations (body axes, inertia tensor with Ixz, Euler angles):
+
+    ay = qbar S CY / m
+    betadot = p sin(alpha) - r cos(alpha) + [cos(beta) (ay + g cos(theta) sin(phi))
+              - sin(beta) (cos(alpha) (ax - g sin(theta)) + sin(alpha) (az + g cos(theta) cos(phi)))] / V
+    Ixx pdot - Ixz rdot = L - (Izz - Iyy) q r + Ixz p q
+    Izz rdot - Ixz pdot = N - (Iyy - Ixx) p q - Ixz q r
+    phidot = p + (q sin(phi) + r cos(phi)) tan(theta)
+
+(the betadot equation is dbeta/dt of beta = asin(v/V) with the whole acceleration vector, so
+no derivative of the measured V is needed). Optional output biases by_beta, by_p, by_r, by_phi,
+by_ay (``biases=True``) absorb sensor offsets of real flight data.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import AeroderivError
+from ..aircraft import ATTAS, Aircraft
+from ..sim._eom import G0
+from ._model import OemData, OemModel, oem_data
+
+__all__ = ["lateral_6dof", "lateral_6dof_data", "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
+
+_VARS = ("0", "beta", "p", "r", "da", "dr")
+_COEFS = ("CY", "Cl", "Cn")
+LATERAL_6DOF_STATES = ("beta", "p", "r", "phi")
+LATERAL_6DOF_INPUTS = ("da", "dr", "V", "alpha", "theta", "q", "qbar", "ax", "az", "thrust",
+                       "thrust_diff")
+LATERAL_6DOF_OUTPUTS = ("beta", "p", "r", "phi", "ay")
+_BIASES = tuple(f"by_{n}" for n in LATERAL_6DOF_OUTPUTS)
+
+
+def _start_values() -> dict:
+    from ..sim._aero import ATTAS_DERIVATIVES
+
+    return {f"{c}_{v}": float(ATTAS_DERIVATIVES[f"{c}_{v}"]) for c in _COEFS for v in _VARS}
+
+
+@functools.lru_cache(maxsize=8)
+def _functions(ac: Aircraft, g: float):
+    m, S, b, lref = ac.mass, ac.S, ac.span, ac.lateral_ref_length
+    Ixx, Iyy, Izz, Ixz = ac.Ixx, ac.Iyy, ac.Izz, ac.Ixz
+    rx, ry, rz = (float(c) for c in ac.aero_ref_point)
+    ey = float(ac.engine_y)
+    det = Ixx * Izz - Ixz * Ixz
+
+    def coefs(x, u, th):
+        beta, p, r = x[0], x[1], x[2]
+        da, dr, V = u[0], u[1], u[2]
+        reg = dict(beta=beta, p=p * b / (2 * V), r=r * b / (2 * V), da=da, dr=dr)
+        return [th[f"{c}_0"] + sum(th[f"{c}_{v}"] * reg[v] for v in _VARS[1:]) for c in _COEFS]
+
+    def state(x, u, th):
+        beta, p, r, phi = x[0], x[1], x[2], x[3]
+        V, alpha, theta, q, qbar, ax, az, T, dT = (u[i] for i in range(2, 11))
+        CY, Cl, Cn = coefs(x, u, th)
+        qs = qbar * S
+        Fx, Fy, Fz = m * ax - T, qs * CY, m * az
+        ay = Fy / m
+        sa, ca, sb, cb = jnp.sin(alpha), jnp.cos(alpha), jnp.sin(beta), jnp.cos(beta)
+        sth, cth, sph, cph = jnp.sin(theta), jnp.cos(theta), jnp.sin(phi), jnp.cos(phi)
+        betadot = p * sa - r * ca + (cb * (ay + g * cth * sph)
+                                     - sb * (ca * (ax - g * sth) + sa * (az + g * cth * cph))) / V
+        L = qs * lref * Cl + (ry * Fz - rz * Fy) - (Izz - Iyy) * q * r + Ixz * p * q
+        N = qs * lref * Cn + (rx * Fy - ry * Fx) + ey * dT - (Iyy - Ixx) * p * q - Ixz * q * r
+        pdot = (Izz * L + Ixz * N) / det
+        rdot = (Ixz * L + Ixx * N) / det
+        phidot = p + (q * sph + r * cph) * jnp.tan(theta)
+        return jnp.stack([betadot, pdot, rdot, phidot])
+
+    def output(x, u, th):
+        CY = coefs(x, u, th)[0]
+        ay = u[6] * S * CY / m
+        return jnp.stack([x[0] + th["by_beta"], x[1] + th["by_p"], x[2] + th["by_r"],
+                          x[3] + th["by_phi"], ay + th["by_ay"]])
+
+    return state, output
+
+
+def lateral_6dof(aircraft: Aircraft = ATTAS, *, biases: bool = False, g: float = G0) -> OemModel:
+    """The lateral-directional output-error model of ``aircraft`` (module docstring).
+
+    Parameters CY_0 ... Cn_dr (Table 2's keys; start values the ATTAS twin's, Table 2's EEM
+    column) and the output biases by_* (held at 0 unless ``biases``). x0: each segment's first
+    measured beta, p, r, phi (:func:`lateral_6dof_data`).
+    """
+    if not isinstance(aircraft, Aircraft):
+        raise AeroderivError(f"lateral_6dof: expected an Aircraft, got {type(aircraft).__name__}")
+    state, output = _functions(aircraft, float(g))
+    start = _start_values()
+    start.update({n: 0.0 for n in _BIASES})
+    return OemModel("lateral_6dof", states=LATERAL_6DOF_STATES, inputs=LATERAL_6DOF_INPUTS,
+                    outputs=LATERAL_6DOF_OUTPUTS, start=start, state=state, output=output,
+                    fixed=frozenset() if biases else frozenset(_BIASES),
+                    doc=lateral_6dof.__doc__)
+
+
+_NEEDED = ("beta", "p", "r", "phi", "ay", "da", "dr", "V", "alpha", "theta", "q", "ax", "az")
+
+
+def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None) -> OemData:
+    """:func:`lateral_6dof`'s data from a :class:`~aeroderiv_jax.flight.FlightData` with CG
+    channels (``aeroderiv data attas``'s CSV, or :func:`~aeroderiv_jax.sim.simulate_flight`):
+    outputs beta, p, r, phi, ay; inputs da, dr, V, alpha, theta, q, qbar (or rho V^2 / 2), ax,
+    az, thrust_l + thrust_r and thrust_l - thrust_r (or the channel ``thrust``, no difference;
+    zeros without thrust channels). One segment per manoeuvre of the record (``segments``:
+    their indices, default all); x0 = each segment's first measured beta, p, r, phi.
+    """
+    name = getattr(flight, "name", "flight")
+    missing = [c for c in _NEEDED if c not in flight]
+    if "qbar" not in flight and "rho" not in flight:
+        missing.append("qbar (or rho)")
+    if missing:
+        raise AeroderivError(f"{name}: lateral_6dof needs channel(s) {', '.join(missing)}")
+    ch = {c: np.asarray(flight[c], float) for c in _NEEDED}
+    ch["qbar"] = (np.asarray(flight["qbar"], float) if "qbar" in flight
+                  else 0.5 * np.asarray(flight["rho"], float) * ch["V"] ** 2)
+    n = flight.n_samples
+    if "thrust_l" in flight and "thrust_r" in flight:
+        tl, tr = np.asarray(flight["thrust_l"], float), np.asarray(flight["thrust_r"], float)
+        ch["thrust"], ch["thrust_diff"] = tl + tr, tl - tr
+    elif "thrust" in flight:
+        ch["thrust"], ch["thrust_diff"] = np.asarray(flight["thrust"], float), np.zeros(n)
+    else:
+        ch["thrust"], ch["thrust_diff"] = np.zeros(n), np.zeros(n)
+    for c, v in ch.items():
+        if not np.all(np.isfinite(v)):
+            i = int(np.flatnonzero(~np.isfinite(v))[0])
+            raise AeroderivError(f"{name}: channel {c!r} is not finite at sample {i}")
+    slices = flight.segment_slices()
+    idx = range(len(slices)) if segments is None else list(segments)
+    zs, us, x0s, ts = [], [], [], []
+    for i in idx:
+        if not 0 <= int(i) < len(slices):
+            raise AeroderivError(f"{name}: segment {i}: the record has {len(slices)} segment(s)")
+        s = slices[int(i)]
+        if s.stop - s.start < 2:
+            raise AeroderivError(f"{name}: segment {i} has fewer than two samples")
+        z = np.column_stack([ch[c][s] for c in LATERAL_6DOF_OUTPUTS])
+        zs.append(z)
+        us.append(np.column_stack([ch[c][s] for c in LATERAL_6DOF_INPUTS]))
+        x0s.append(z[0, :4].copy())
+        ts.append(flight.t[s])
+    if not zs:
+        raise AeroderivError(f"{name}: no segments selected")
+    return oem_data(zs, us, flight.dt, x0s, ts)
