@@ -7,6 +7,15 @@ from pathlib import Path
 # took 8-80 ms with default threads under load, 0.3 ms with one)
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# opt-in check that no test depends on this host's vector units (tests/README.md):
+# AERODERIV_TEST_MAX_ISA=SSE4_2 appends --xla_cpu_max_isa=SSE4_2 to XLA_FLAGS before jax starts,
+# so that XLA (and the subprocesses the tests start) compile for that instruction set. Unset: no
+# change.
+if os.environ.get("AERODERIV_TEST_MAX_ISA"):
+    os.environ["XLA_FLAGS"] = " ".join(
+        [os.environ.get("XLA_FLAGS", ""), f"--xla_cpu_max_isa={os.environ['AERODERIV_TEST_MAX_ISA']}"]
+    ).strip()
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -14,6 +23,11 @@ jax.config.update("jax_enable_x64", True)
 import pytest  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_report_header(config):
+    flags = os.environ.get("XLA_FLAGS")
+    return f"XLA_FLAGS: {flags}" if flags else None
 
 
 def attas_dir() -> Path:

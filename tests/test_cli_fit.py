@@ -50,6 +50,22 @@ def test_fit_then_derive(flight_csv, tmp_path):
         assert res["EEM"][k]["avg"] == pytest.approx(res["truth"][k]["avg"], rel=0.02)
     assert "provenance" in res and res["provenance"]["inputs"][0]["sha256"]
 
+    # the library called in-process with the same configuration and seed writes the same numbers:
+    # JSON floats are the shortest repr that reads back to the same float64, so the file loses
+    # nothing and the comparison is exact
+    from aeroderiv_jax._io import to_jsonable
+    from aeroderiv_jax.fitting import FitConfig, fit_flight
+    from aeroderiv_jax.flight import read_csv
+    from aeroderiv_jax.report import fit_results
+
+    fl = read_csv(flight_csv)
+    lib = fit_results(fit_flight(fl, FitConfig(iterations=60, seeds=2)), fl, source=flight_csv)
+    lib_doc = json.loads(json.dumps(to_jsonable(lib["derivatives.json"])))
+    for k in ("PDM", "delta", "EEM", "truth", "R2_EEM", "moment_ref_length_m"):
+        assert res[k] == lib_doc[k], k
+    assert train["final_cost"] == json.loads(json.dumps(to_jsonable(lib["train.json"])))["final_cost"]
+    assert (out / "derivatives.md").read_text() == lib["derivatives.md"]
+
     # the saved model applied to the same flight gives the same PDM table
     d_out = tmp_path / "derive"
     r = aeroderiv("derive", out / "model.npz", flight_csv, "-o", d_out)
@@ -95,7 +111,7 @@ def test_bad_input_is_one_line(tmp_path, flight_csv):
     r = aeroderiv("fit", flight_csv, "--inputs", "beta,nosuch", "--iterations", 2, "-o", tmp_path / "o2")
     _one_line_error(r, "nosuch")
     r = aeroderiv("fit", flight_csv, "--arch", "joint:x", "-o", tmp_path / "o3")
-    _one_line_error(r, "--arch")
+    _one_line_error(r, "arch='joint:x'")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a model")
     r = aeroderiv("derive", bad, flight_csv, "-o", tmp_path / "o4")
@@ -137,7 +153,7 @@ def test_reproduce_twice_on_the_twin(tmp_path):
     assert "finished in" in r1.stdout
     summary = json.loads((first / "summary.json").read_text())
     assert summary["provenance"]["seeds"] == [0]
-    names = [c["check"] for c in summary["acceptance"]["checks"]]
+    names = [c["check"] for c in summary["paper_checks"]["checks"]]
     for label in ("raw-sensor path, paper chain", "raw-sensor path, matched chain", "exact CG channels"):
         assert sum(f"PDM ({label}) " in n and n.endswith("within 1% of truth") for n in names) == 13
     assert sum(n.endswith("within 1% of truth or the noise bound") for n in names) == 26

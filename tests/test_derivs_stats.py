@@ -13,6 +13,7 @@ from aeroderiv_jax._keys import lateral_keys
 from aeroderiv_jax.derivs import (
     avg_rstd,
     constants,
+    default_steps,
     delta_method,
     derivative_keys,
     derivative_rms_history,
@@ -26,7 +27,7 @@ from aeroderiv_jax.derivs import (
     seed_stats,
     truth_table,
 )
-from aeroderiv_jax.nn import Model, fit_scaling
+from aeroderiv_jax.nn import Model, fit_scaling, predict_batch
 from aeroderiv_jax.report import results_markdown, table2_markdown
 
 EPS = np.finfo(np.float64).eps
@@ -175,7 +176,12 @@ def test_method_tables_equal_their_parts(data):
     # the seeds' delta table pools each member's own delta derivatives
     members = [seeds.replace(params=jax.tree_util.tree_map(lambda w: w[s], seeds.params)) for s in range(3)]
     Dd = np.stack([np.asarray(delta_method(m, X)) for m in members])
-    assert tabs["delta"]["Cl_p"]["avg"] == pytest.approx(Dd[:, :, 1, 1].mean(), rel=1e-12)
+    # the vmapped delta method is another XLA program than one member's: each difference quotient
+    # within 64 eps max|N| / h of exact (tests/test_delta.py's rounding_tol: two outputs, each
+    # within ~64 eps |N|, over the step h), and so is their mean
+    h_p = float(np.asarray(default_steps(members[0]))[1])
+    n_max = max(float(np.abs(np.asarray(predict_batch(m, jnp.asarray(X)))).max()) for m in members)
+    assert abs(tabs["delta"]["Cl_p"]["avg"] - Dd[:, :, 1, 1].mean()) <= 2 * 64 * EPS * n_max / h_p
     with pytest.raises(AeroderivError, match="method"):
         method_tables(model, X, Y, methods=("PDM", "OEM"))
     with pytest.raises(AeroderivError, match="Y has shape"):

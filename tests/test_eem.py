@@ -98,7 +98,9 @@ def test_colored_bound_matches_double_loop(max_lag):
                                    atol=1e3 * EPS * _cond(X) ** 2 * np.abs(ref).max())
         np.testing.assert_allclose(res.std_error_colored[i], np.sqrt(np.diag(ref)), rtol=1e3 * EPS * _cond(X) ** 2)
     white = eem(f, ("CY", "Cn"), ("beta", "pstar"))
-    np.testing.assert_array_equal(white.std_error, res.std_error_white)
+    # the same formula, but colored=True compiles another XLA program (the coloured terms beside
+    # it): each within the normal-equation level 64 eps cond^2 of exact (as above)
+    np.testing.assert_allclose(white.std_error, res.std_error_white, rtol=2 * 64 * EPS * _cond(X) ** 2)
     assert white.std_error_colored is None
 
 

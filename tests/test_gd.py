@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from _bounds import quadratic_cost_bound
 from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.train import GdConfig, Status, gd_init, gd_run, gd_step
 
@@ -65,9 +66,15 @@ def test_converges_to_linear_solution():
     # error <= |A^-1| |g| <= gtol_abs / lambda_min
     err = np.linalg.norm(np.asarray(out.params) - np.linalg.solve(A, b))
     assert err <= float(out.state.gtol_abs) / lam.min()
-    # plain gradient descent on a quadratic decreases the cost monotonically for lr <= 1/L
+    # plain gradient descent on a quadratic decreases the cost monotonically for lr <= 1/L, in
+    # exact arithmetic; the recorded costs are rounded evaluations of E (nothing compares them,
+    # unlike SCG's Delta >= 0), each within e(x_k) of the exact cost (quadratic_cost_bound:
+    # gamma(2n) |x|^T |A| |x| / 2 + gamma(n) |b|^T |x| + u |E|), so a step can show a rise of at
+    # most e(x_k) + e(x_k+1) - at the cost floor it does (+5.6e-17 seen on another processor)
     k = int(out.iterations)
-    assert np.all(np.diff(out.history[: k + 1]) <= 0)
+    xs = numpy_gd(A, b, np.zeros(5), 1.0 / lam.max(), 0.0, k)  # the iterates, to rounding
+    e = np.array([quadratic_cost_bound(A, b, x) for x in xs])
+    assert np.all(np.diff(out.history[: k + 1]) <= e[:-1] + e[1:])
     assert int(out.n_fun) == int(out.n_grad) == k + 1
 
 
@@ -95,7 +102,10 @@ def test_divergent_learning_rate_is_diverged():
     # the kept params are those before the step that crossed the threshold
     assert np.all(np.isfinite(np.asarray(out.params)))
     assert float(out.cost) <= E0 + 1e6 * abs(E0)
-    assert float(fun(out.params)) == pytest.approx(float(out.cost), rel=4 * EPS)
+    # the kept cost is E of the kept params: fun run op by op here against the jitted loop's
+    # evaluation (another XLA program: fusion, FMA contraction), each within quadratic_cost_bound
+    x = np.asarray(out.params)
+    assert abs(float(fun(out.params)) - float(out.cost)) <= 2 * quadratic_cost_bound(A, b, x)
     # |1 - 2.5 lambda/L| = 1.5 per step on the top eigenvector: ~log(1e6)/log(1.5^2) steps
     assert int(out.iterations) < 60
 

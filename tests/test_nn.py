@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from _bounds import network_output_bound
 from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.nn import (
     Model,
@@ -40,7 +41,10 @@ def test_forward_matches_numpy(sizes, gain):
     A = np.random.default_rng(0).uniform(-0.9, 0.9, (7, sizes[0]))
     got = np.asarray(forward_batch(params, jnp.asarray(A), gain))
     want = np.stack([numpy_forward(params, a, gain) for a in A])
-    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-14)
+    # each within network_output_bound of exact (tests/_bounds.py: gamma(n + 1) per layer, the
+    # activation's 8 ulp for tanh, 2 eps absolute for the quotient), so within twice it
+    _, bound = network_output_bound([np.asarray(w) for w in params], A, gain)
+    assert np.all(np.abs(got - want) <= 2 * bound)
 
 
 def test_activation_is_eq8_and_stable():
@@ -76,7 +80,15 @@ def test_stack_equals_individual_networks():
     x = jnp.linspace(-0.5, 0.5, 5)
     out = jax.vmap(forward, in_axes=(0, None))(stack, x)
     for i, k in enumerate(keys):
-        np.testing.assert_array_equal(out[i], forward(init_network(k, (5, 6, 2)), x))
+        single = init_network(k, (5, 6, 2))
+        # the same weights bit for bit: threefry bits are integers, and U(-0.5, 0.5) maps them
+        # to floats by exact operations (bits to [1, 2), minus 1, times 1.0, one rounding of -0.5)
+        for a, b in zip(single, stack):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b[i]))
+        # the vmapped forward pass is another XLA program (a batched product, other fusions) than
+        # the single one: each within network_output_bound (tests/_bounds.py) of exact
+        _, bound = network_output_bound([np.asarray(w) for w in single], np.asarray(x)[None])
+        assert np.all(np.abs(np.asarray(out[i]) - np.asarray(forward(single, x))) <= 2 * bound[0])
 
 
 def test_scaling_round_trip_and_range():

@@ -15,12 +15,12 @@ from aeroderiv_jax.paper import PDM_RSTD_BY_OUTPUT, TABLE2_PDM
 @pytest.mark.real_data
 def test_table2_pdm_column_on_real_data(attas_path):
     from aeroderiv_jax.flight import load_paper_flight
-    from aeroderiv_jax.reproduce import ReproduceConfig, acceptance, run_reproduction
+    from aeroderiv_jax.reproduce import ReproduceConfig, paper_checks, run_reproduction
 
     flight = load_paper_flight(attas_path)
     cfg = ReproduceConfig(seeds=2, iterations=3000, table1_iterations=500, keep_every=500, joint=False)
     rep = run_reproduction(flight, cfg, log=lambda s: None)
-    acc = acceptance(rep, real=True)
+    acc = paper_checks(rep, real=True)
     failed = [c for c in acc["checks"] if not c["ok"]]
     assert not failed, failed
     # the checks cover every printed derivative of |value| >= 0.04, both methods, both seeds
@@ -51,7 +51,7 @@ def test_the_chain_is_named_and_checked(tmp_path):
     """--chain matched on the twin: the other chain is the paper's, every label says so, and a
     flight from the wrong chain is refused."""
     from aeroderiv_jax import AeroderivError
-    from aeroderiv_jax.reproduce import ReproduceConfig, acceptance, run_reproduction, twin_flights
+    from aeroderiv_jax.reproduce import ReproduceConfig, paper_checks, run_reproduction, twin_flights
 
     tw = twin_flights(0, chain="matched")
     assert tw["flight"].meta["preprocessing"]["chain"] == "matched"
@@ -64,7 +64,7 @@ def test_the_chain_is_named_and_checked(tmp_path):
     rep = run_reproduction(tw["flight"], cfg, truth=tw["truth"], other_flight=tw["other"],
                            noise_floor=floor, log=lambda s: None)
     assert "PDM_paper_chain" in rep.table2 and "EEM_paper_chain" in rep.table2
-    names = [c["check"] for c in acceptance(rep, real=False)["checks"]]
+    names = [c["check"] for c in paper_checks(rep, real=False)["checks"]]
     assert sum(n.startswith("PDM (raw-sensor path, matched chain)") and n.endswith("of truth") for n in names) == 13
     assert sum(n.startswith("PDM (raw-sensor path, paper chain)") and n.endswith("of truth") for n in names) == 13
     # the noise bound only where sigma is known and positive (a zero sigma is skipped, not divided by)

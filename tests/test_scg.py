@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from _bounds import U, gamma, quadratic_cost_bound
 from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.train import ScgConfig, Status, scg_init, scg_run, scg_step
 
@@ -35,6 +36,24 @@ def wavy(x, xp):
 def wavy_grad(x, xp):
     swap = xp.stack([x[1], x[0], x[3], x[2]])
     return -3 * xp.sin(3 * x) + 0.2 * (x - WAVY_C) + 0.5 * swap
+
+
+def rosenbrock_rounding(m):
+    """Bound on the rounding of any evaluation of rosenbrock where |x| <= m: a = 1 - x0 errs by
+    u (1 + m0), d = x1 - x0^2 by u (m1 + 2 m0^2); a^2 + 100 d^2 by 2|a| e_a + 200 |d| e_d plus
+    three roundings (square, times 100, sum) of at most (1 + m0)^2 + 100 (m1 + m0^2)^2."""
+    a, d = 1 + m[0], m[1] + m[0] ** 2
+    return 2 * a * U * a + 200 * d * U * (m[1] + 2 * m[0] ** 2) + 3 * U * (a**2 + 100 * d**2)
+
+
+def wavy_rounding(m):
+    """The same for wavy: cos(3x) errs by u |3x| (argument, slope <= 1) plus 4 ulp (NumPy's and
+    XLA's cos); the rest are sums and products of at most 12 terms (gamma(12) of their sizes)."""
+    terms = 4 + 0.1 * np.sum((m + np.abs(WAVY_C)) ** 2) + 0.5 * (m[0] * m[1] + m[2] * m[3])
+    return np.sum(3 * U * m + 4 * EPS) + gamma(12) * terms
+
+
+ROUNDING = {rosenbrock: rosenbrock_rounding, wavy: wavy_rounding}
 
 
 def as_jax(value, gradient):
@@ -84,6 +103,7 @@ def numpy_scg(value, gradient, w0, n_iter, sigma=1e-4, lambda_1=1e-6, step8="old
         alpha = mu / delta
         E_trial = np_value(w + alpha * p)  # step 6
         Delta = 2 * delta * (E - E_trial) / mu**2
+        dE = E - E_trial
         pp8 = pp
         if Delta >= 0:  # step 7
             w = w + alpha * p
@@ -109,7 +129,7 @@ def numpy_scg(value, gradient, w0, n_iter, sigma=1e-4, lambda_1=1e-6, step8="old
             lam = lam + delta * (1 - Delta) / pp8
         iterates.append(w.copy())
         costs.append(E)
-        log.append(dict(Delta=Delta, success=success, step4=step4, lam=lam))
+        log.append(dict(Delta=Delta, success=success, step4=step4, lam=lam, dE=dE))
     return np.array(iterates), np.array(costs), log
 
 
@@ -148,7 +168,16 @@ def test_iterates_match_numpy_transcription(problem, w0, step8):
     scale = np.abs(ref_w).max()
     np.testing.assert_allclose(got_w, ref_w, rtol=0, atol=ITERATE_RTOL * scale)
     np.testing.assert_allclose(got_E, ref_E, rtol=ITERATE_RTOL, atol=0)
-    assert [bool(s.success) for s in states[1:]] == [e["success"] for e in log]
+    # step 7 decides on the sign of E - E_trial: NumPy and XLA (each E within b of exact, b the
+    # problem's rounding bound at the largest |w|) agree on it wherever |E - E_trial| > 4 b. A
+    # smaller margin is a tie at the cost floor (wavy's last step has E_trial == E, Delta = 0 in
+    # NumPy) that another processor's rounding may decide either way: those steps are left out
+    # of the comparison, and may come only at the floor
+    b = ROUNDING[value](np.abs(ref_w).max(axis=0))
+    tie = [abs(e["dE"]) <= 4 * b for e in log]
+    assert [bool(s.success) for s, t in zip(states[1:], tie) if not t] == \
+        [e["success"] for e, t in zip(log, tie) if not t]
+    assert all(abs(E - ref_E[-1]) <= 4 * b for E, t in zip(ref_E[:-1], tie) if t)
     codes = [int(s.status) for s in states]
     assert set(codes) <= {int(Status.RUNNING), int(Status.CONVERGED)}
     # the comparison covers the branches the printed text leaves open
@@ -196,7 +225,19 @@ def test_quadratic_reaches_linear_solution_in_n_steps(cond):
     # every step of a convex quadratic succeeds: one trial + one curvature gradient each
     k = int(out.iterations)
     assert int(out.n_fun) == 1 + k and int(out.n_grad) == 1 + 2 * k
-    assert np.all(np.diff(out.history[: k + 1]) < 0)
+    # never up: a step is taken only if Delta >= 0, i.e. if its computed cost is not above the
+    # previous computed cost, and the history records those very numbers (exact, any processor)
+    h = out.history[: k + 1]
+    assert np.all(np.diff(h) <= 0)
+    # strictly down until the cost reaches its rounding floor: each recorded E is within e of
+    # exact (quadratic_cost_bound at |x| <= |x*|: CG iterates from 0 grow in norm towards x*,
+    # Steihaug 1983), and a CG step lowers E - E* by at least the steepest-descent share
+    # lambda_min / L = 1 / cond of it, so from a cost above E* + 2 e (cond + 1) its decrease
+    # exceeds 2 e and shows; the last step (1e-15 at cond 100) may tie
+    e = quadratic_cost_bound(A, b, np.full(n, np.linalg.norm(x_star)))
+    E_star = -0.5 * b @ x_star
+    above = h[:-1] - E_star > 2 * e * (cond + 1)
+    assert above[0] and np.all(np.diff(h)[above] < 0)
     assert np.all(np.isnan(out.history[k + 1 :]))
 
 
@@ -294,7 +335,10 @@ def test_nan_mid_run_keeps_last_finite_params():
     k = int(out.iterations)
     assert np.all(np.isfinite(np.asarray(out.params))) and float(out.params[0]) < 4.0
     assert np.all(np.isfinite(out.history[: k + 1])) and np.all(np.isnan(out.history[k + 1 :]))
-    assert float(out.cost) == pytest.approx(float(fun(out.params)), rel=EPS)
+    # fun op by op here against the jitted loop's evaluation (another XLA program): each within
+    # 5u E of exact - (x0 - 10)^2 three roundings, x1^2 one, sqrt(4 - x0) one and a half, the two
+    # sums one each, all terms >= 0 - so within 10u = 5 eps of each other
+    assert float(out.cost) == pytest.approx(float(fun(out.params)), rel=5 * EPS)
 
 
 def test_cost_floor_stops_with_stalled_before_overflow():
@@ -342,9 +386,14 @@ def test_failed_pass_counts_as_iteration_and_repeats_cost():
             assert int(states[i + 1].n_grad) - int(states[i].n_grad) == 1
     n_ok = sum(bool(s.success) for s in states[1:])
     assert int(states[-1].n_success) == n_ok == 25 - len(failed)
-    # the history of a run records the repeated cost at the failed passes
+    # the history of a run records the repeated cost at the failed passes (exactly: a copy
+    # within one program); scg_run is one jitted loop, the states above come from separately
+    # jitted steps (other XLA programs), so the two agree to the rounding SCG amplifies
     out = scg_run(fun, jnp.asarray(x0), ScgConfig(), max_iters=25)
-    np.testing.assert_array_equal(out.history, np.array([float(s.cost) for s in states]))
+    np.testing.assert_allclose(out.history, np.array([float(s.cost) for s in states]),
+                               rtol=ITERATE_RTOL, atol=0)
+    for i in failed:
+        assert out.history[i] == out.history[i - 1]
     assert int(out.iterations) == 25 and int(out.status) == Status.MAX_STEPS
 
 

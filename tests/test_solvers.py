@@ -13,6 +13,7 @@ import scipy.optimize
 from jax.flatten_util import ravel_pytree
 
 import aeroderiv_jax
+from _bounds import U, gamma, network_cost_bound
 from aeroderiv_jax.nn import forward_batch, init_network
 from aeroderiv_jax.train import (
     BfgsConfig,
@@ -101,13 +102,22 @@ def test_network_minimum_matches_scipy(network, method, max_iters):
     assert tau <= 1e-8 * np.linalg.norm(prob.gradient(prob.w0))
     # |w - w*| <= |g| / lambda_min to first order (factor 2: second-order term), for both
     assert np.linalg.norm(w - w_ref) <= 2 * (tau + tau_ref) / lmin
-    # the recorded cost is Eq. 15 of the returned params, and never rose for the methods that
-    # only accept descent (SCG's Delta >= 0, Armijo, the trust-region ratio)
-    assert float(res.cost) == pytest.approx(prob.cost(w), rel=16 * EPS)
+    # the recorded cost is Eq. 15 of the returned params: XLA and the NumPy transcription, each
+    # within network_cost_bound of exact (any summation order)
+    e0, e = (network_cost_bound(prob.unravel(v), prob.X, prob.Y) for v in (prob.w0, w))
+    assert abs(float(res.cost) - prob.cost(w)) <= 2 * e
     k = int(res.iterations)
-    assert res.history[0] == pytest.approx(prob.cost(prob.w0), rel=16 * EPS)
-    if method in ("scg", "bfgs", "lm"):
+    assert abs(res.history[0] - prob.cost(prob.w0)) <= 2 * e0
+    # and it never rose for the methods that only accept descent. SCG (Delta >= 0) and BFGS
+    # (Armijo with a predicted reduction <= 0) accept a step only if its computed cost is not
+    # above the previous computed cost, the numbers the history records: exact on any processor.
+    # optimistix's trust-region test (lm) accepts f_new - f_old <= 0.01 x the predicted change
+    # without checking that change's sign, which at the floor is rounding: a rise of at most
+    # the rounding of two costs (the bound is largest at w0, where the residuals are)
+    if method in ("scg", "bfgs"):
         assert np.all(np.diff(res.history[: k + 1]) <= 0)
+    if method == "lm":
+        assert np.all(np.diff(res.history[: k + 1]) <= 2 * max(e0, e))
     assert int(res.n_fun) >= k + 1
 
 
@@ -172,9 +182,14 @@ def test_least_squares_on_linear_residuals(config):
     E_star = 0.5 * np.sum((B @ x_star - c) ** 2)
     bound = max(float(out.state.gtol_abs) / lmin, np.sqrt(2 * 4 * 20 * EPS * E_star / lmin))
     assert np.linalg.norm(np.asarray(out.params) - x_star) <= bound
-    # the recorded cost is 0.5 |r|^2
-    r = B @ np.asarray(out.params) - c
-    assert float(out.cost) == pytest.approx(0.5 * r @ r, rel=16 * EPS)
+    # the recorded cost is 0.5 |r|^2: each residual (a 5-term dot product and a difference)
+    # within e_r = gamma(6) (|B| |x| + |c|), the 20-term sum within gamma(20) of its terms, both
+    # evaluations (XLA, NumPy) within that bound of exact
+    x = np.asarray(out.params)
+    r = B @ x - c
+    e_r = gamma(6) * (np.abs(B) @ np.abs(x) + np.abs(c))
+    bound = np.sum((np.abs(r) + e_r) * e_r) + (gamma(20) + U) * 0.5 * np.sum((np.abs(r) + e_r) ** 2)
+    assert abs(float(out.cost) - 0.5 * r @ r) <= 2 * bound
 
 
 @pytest.mark.parametrize("method, max_iters", [("bfgs", 300), ("lm", 100), ("lbfgs", 400)])

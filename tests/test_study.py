@@ -39,7 +39,7 @@ OUTPUTS = ("Cl", "Cn")
 # a short run: SCG's finite-difference curvature (sigma / |p| steps) amplifies rounding
 # differences from one iteration to the next; after 6 iterations they stay far below 1e-9
 CFG = StudyConfig(inputs=INPUTS, outputs=OUTPUTS, arch="per_output:4", iterations=6)
-REL = 1e-9  # the issue's acceptance: vmapped == sequential, sharded == unsharded, to 1e-9 relative
+REL = 1e-9  # the study's promise: vmapped == sequential, sharded == unsharded, to 1e-9 relative
 
 
 def _data(n=120, seed=0):
@@ -159,7 +159,10 @@ def test_sharded_equals_unsharded_on_four_host_devices(tmp_path):
         out["auto_rel"] = _rel(auto.model.params, ref.model.params)
         print(json.dumps(out))
     """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    # the caller's XLA flags (e.g. --xla_cpu_max_isa, tests/README.md) come along; 4 devices added
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "device_count" not in f]
+    env = dict(os.environ, XLA_FLAGS=" ".join(flags + ["--xla_force_host_platform_device_count=4"]),
+               JAX_PLATFORMS="cpu")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env,
                           timeout=600, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -193,9 +196,12 @@ def test_a_failing_seed_is_reported_not_fatal(data):
     for s in (0, 2):
         for a, b in zip(res.model.params, clean.model.params):
             np.testing.assert_array_equal(np.asarray(a)[s], np.asarray(b)[s])
-    # the statistics use the ok seeds only
+    # the statistics use the ok seeds only: the same weights, but the PDM of 2 seeds is another
+    # XLA program than that of 3 (the vmapped shapes differ); each within 1e3 eps of its largest
+    # entry of exact, as in tests/test_pdm.py (RTOL: sums of <= 15 products of <= 8 factors)
     assert list(res.stats.seeds) == [0, 2]
-    np.testing.assert_array_equal(res.stats.derivs, clean.stats.derivs[[0, 2]])
+    D = clean.stats.derivs[[0, 2]]
+    np.testing.assert_allclose(res.stats.derivs, D, rtol=0, atol=2 * 1e3 * EPS * np.abs(D).max())
     doc = json.loads(json.dumps(study_json(res)))
     assert doc["n_ok"] == 2 and doc["failures"][0]["seed"] == 1
     assert doc["seeds"][1]["status"][0] == "NONFINITE"
@@ -376,4 +382,4 @@ def test_cli_study(tmp_path, data, capsys):
     assert "not empty" in capsys.readouterr().err
     assert main(["study", str(path), "--arch", "wide", "-o", str(tmp_path / "o2")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--arch 'wide'" in err
+    assert err.count("\n") == 1 and "arch='wide'" in err

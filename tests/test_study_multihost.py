@@ -6,7 +6,9 @@ Each process runs in a fresh interpreter (``jax.distributed.initialize`` and ``X
 come before anything touches the devices); every one is killed on a timeout or as soon as any
 of them fails, so the suite cannot hang on a process that waits for a dead peer. CPU collectives
 need no setting (JAX 0.10's default for them across processes is gloo). Measured here: both
-processes' results equal the unsharded ones bit for bit, for block 1 and block 2.
+processes' results equal the unsharded ones bit for bit, for block 1 and block 2; asserted: the
+same bits on both processes (one program, gathered), the unsharded reference (another program)
+to rounding.
 """
 
 import json
@@ -128,9 +130,11 @@ def _rel_params(a, b):
 
 
 def test_two_processes_equal_the_unsharded_study(tmp_path):
-    base = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    base["JAX_PLATFORMS"] = "cpu"
-    host_env = dict(base, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    # the caller's XLA flags (e.g. --xla_cpu_max_isa, tests/README.md) go to all three processes;
+    # the hosts get 2 devices each on top
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "device_count" not in f]
+    base = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=" ".join(flags))
+    host_env = dict(base, XLA_FLAGS=" ".join(flags + ["--xla_force_host_platform_device_count=2"]))
     script = tmp_path / "worker.py"
     script.write_text(WORKER)
     port = _free_port()
@@ -183,7 +187,16 @@ def test_two_processes_equal_the_unsharded_study(tmp_path):
                 _assert_rel(g[f"{tag}_{name}"], ref[f"b1_{name}"], f"{tag}_{name}")
         for name in ("derivs", "constants", "seed_avg", "seed_std", "pooled_avg", "sample_bands"):
             _assert_rel(g[f"b1_stats_{name}"], ref[f"b1_stats_{name}"], f"b1_stats_{name}")
-        # with the reference's block (1: a lax.map over single seeds, the same program per seed
-        # as unsharded) and no communication inside the run, the numbers are the same bits
+        # with the reference's block (1: a lax.map over single seeds) and no communication inside
+        # the run, every seed does the same arithmetic as unsharded - measured here: the same bits.
+        # But the sharded executable is another XLA program (shard_map, 2 blocks per device
+        # against 6), free to fuse and order differently: the counts exactly, every float within
+        # the REL that SCG's amplification of rounding stays under (test_study.CFG), elementwise
+        # where an entry's own size is the scale, norm-wise for the weights
         for k in ref:
-            np.testing.assert_array_equal(g[k], ref[k], err_msg=k)
+            if ref[k].dtype.kind in "biu":
+                np.testing.assert_array_equal(g[k], ref[k], err_msg=k)
+            elif "_params" in k:
+                assert _rel_params(g[k], ref[k]) <= REL, k
+            else:
+                _assert_rel(g[k], ref[k], k)

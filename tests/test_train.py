@@ -1,12 +1,15 @@
 """train(): Eq. 15, the paper's SCG-vs-gradient-descent claim, vmapped batches against loops,
 chunking, interruption, snapshots, dtypes and input errors."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import aeroderiv_jax.train as T
+from _bounds import network_cost_bound
 from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.nn import init_network, init_stack
 from aeroderiv_jax.train import Status, TrainResult, cost, residuals, status_message, train
@@ -31,6 +34,15 @@ def numpy_cost(params, X, Y, lam=1.0):
     return 0.5 * np.sum((np.asarray(Y) - numpy_forward(params, X, lam)) ** 2) / X.shape[0]
 
 
+def assert_is_eq15(E, params, X, Y, lam=1.0):
+    """XLA's cost E is Eq. 15 of params: it and the NumPy transcription are each within
+    network_cost_bound of the exact value (tests/_bounds.py: the forward pass layer by layer,
+    then the N-term sum, gamma(N), in any summation order), so within twice it of each other."""
+    ref = numpy_cost(params, X, Y, lam)
+    bound = 2 * network_cost_bound([np.asarray(w) for w in params], X, Y, lam)
+    assert abs(float(E) - ref) <= bound, (float(E), ref, bound)
+
+
 @pytest.fixture(scope="module")
 def data():
     rng = np.random.default_rng(0)
@@ -45,18 +57,63 @@ def data():
     return X, Y
 
 
-def test_public_api():
-    expected = {
-        "Algorithm", "BATCH_MODES", "BfgsConfig", "GdConfig", "GdState", "LbfgsConfig",
-        "LmConfig", "METHODS", "NcgConfig", "ProgressInfo", "RunOutput", "ScgConfig", "ScgState",
-        "Status", "TrainResult", "bfgs_run", "cost", "default_gtol", "gd_init", "gd_run",
-        "gd_step", "lbfgs_run", "lm_run", "method_config", "ncg_run", "residuals", "scg_init",
-        "scg_run", "scg_step", "status_message", "train",
-    }
-    assert set(T.__all__) == expected
-    for name in expected:
-        assert getattr(T, name) is not None
+def test_methods_and_their_configs():
+    """The methods train() knows, in order, each with a frozen (hashable, so static) config."""
     assert T.METHODS == ("scg", "gd", "bfgs", "lm", "lbfgs", "ncg")
+    for m in T.METHODS:
+        cfg = T.method_config(m)
+        assert dataclasses.is_dataclass(cfg) and cfg == T.method_config(m)
+        assert hash(cfg) == hash(T.method_config(m))
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(cfg, next(iter(cfg.__dataclass_fields__)), None)
+
+
+def _quadratic(x, data):
+    """0.5 |A x - b|^2 with the data as the run's argument; counts its traces."""
+    _TRACES[0] += 1
+    A, b = data
+    return 0.5 * jnp.sum((A @ x - b) ** 2)
+
+
+def _linear_residual(x, data):
+    _TRACES[0] += 1
+    A, b = data
+    return A @ x - b
+
+
+_TRACES = [0]
+_RUNS = [
+    (T.scg_run, T.ScgConfig(), _quadratic),
+    (T.gd_run, T.GdConfig(learning_rate=0.45), _quadratic),
+    (T.bfgs_run, T.BfgsConfig(), _quadratic),
+    (T.lm_run, T.LmConfig(), _linear_residual),
+    (T.lbfgs_run, T.LbfgsConfig(), _quadratic),
+    (T.ncg_run, T.NcgConfig(), _quadratic),
+]
+
+
+@pytest.mark.parametrize("run, config, fun", _RUNS, ids=[r[0].__name__ for r in _RUNS])
+def test_run_takes_the_data_as_arguments_without_recompiling(run, config, fun):
+    """``*_run(fun, params, config, max_iters, args=data)`` calls ``fun(params, data)`` with the
+    data traced: new data of the same shapes reuse the compiled program (fun is not traced
+    again), and the result is the one of the closure ``fun(params)`` over the same data."""
+    A = jnp.diag(jnp.array([2.0, 1.0, 0.5]))
+    b1, b2 = jnp.array([1.0, -1.0, 0.5]), jnp.array([0.3, 0.2, -0.4])
+    x0 = jnp.zeros(3)
+    _TRACES[0] = 0
+    out1 = run(fun, x0, config, 400, args=(A, b1))
+    traced = _TRACES[0]
+    assert traced > 0
+    out2 = run(fun, x0, config, 400, args=(A, b2))
+    assert _TRACES[0] == traced  # no new trace, hence no new compilation
+    # the closure bakes the data in as constants (XLA may fold them: equal up to rounding);
+    # both converge (|grad| <= sqrt(eps) |grad_0|) to the solution b / diag(A)
+    for out, b in ((out1, b1), (out2, b2)):
+        closed = run(lambda x, b=b: fun(x, (A, b)), x0, config, 400)
+        assert int(out.status) == int(closed.status) == Status.CONVERGED
+        solution = np.asarray(b / jnp.diag(A))
+        np.testing.assert_allclose(np.asarray(out.params), solution, rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(closed.params), solution, rtol=1e-6)
 
 
 @jax.jit
@@ -68,11 +125,10 @@ def _cost_and_residuals(p, X, Y, gain):
 def test_cost_and_residuals_are_eq15(data, gain):
     X, Y = data
     p = init_network(jax.random.PRNGKey(3), (5, 4, 3, 3), init="normal", scale=0.7)
-    ref = numpy_cost(p, X, Y, gain)
     E, r = _cost_and_residuals(p, jnp.asarray(X), jnp.asarray(Y), jnp.asarray(gain))
-    assert float(E) == pytest.approx(ref, rel=16 * EPS)
+    assert_is_eq15(E, p, X, Y, gain)
     assert r.shape == (200 * 3,)
-    assert 0.5 * float(r @ r) == pytest.approx(ref, rel=16 * EPS)
+    assert_is_eq15(0.5 * float(r @ r), p, X, Y, gain)  # the bound covers the 1/sqrt(P) form
 
 
 @pytest.fixture(scope="module")
@@ -90,9 +146,9 @@ def test_result_record(data, scg_single):
     assert int(r.status) == Status.MAX_STEPS and int(r.iterations) == N_ITERS
     assert r.history.shape == (N_ITERS + 1,) and np.all(np.isfinite(r.history))
     # the history holds Eq. 15 of the initial and the returned params
-    assert r.history[0] == pytest.approx(numpy_cost(p, X, Y[:, :1]), rel=16 * EPS)
+    assert_is_eq15(r.history[0], p, X, Y[:, :1])
     assert r.history[-1] == float(r.cost)
-    assert float(r.cost) == pytest.approx(numpy_cost(r.params, X, Y[:, :1]), rel=16 * EPS)
+    assert_is_eq15(float(r.cost), r.params, X, Y[:, :1])
     assert r.params[0].dtype == jnp.float64
     assert int(r.n_fun) >= N_ITERS + 1 and int(r.n_grad) > int(r.n_fun)
     assert r.compile_seconds >= 0 and r.run_seconds > 0
@@ -108,7 +164,7 @@ def test_scg_beats_gradient_descent(data, scg_single):
     for options in (dict(learning_rate=0.5), dict(learning_rate=0.5, momentum=0.9)):
         gd = train(p, X, Y[:, :1], method="gd", max_iters=N_ITERS, **options)
         assert int(gd.status) == Status.MAX_STEPS
-        assert float(gd.cost) == pytest.approx(numpy_cost(gd.params, X, Y[:, :1]), rel=16 * EPS)
+        assert_is_eq15(float(gd.cost), gd.params, X, Y[:, :1])
         assert float(scg.cost) < float(gd.cost)
 
 
@@ -185,8 +241,7 @@ def test_outputs_batch_equals_each_output_alone(data, output_runs):
         np.testing.assert_allclose(res.history[k], s.history, rtol=BATCH_RTOL)
         # member k fits column k: its cost is Eq. 15 on Y[:, k]
         member = [np.asarray(w[k]) for w in res.params]
-        ref = numpy_cost(member, X, Y[:, k : k + 1])
-        assert float(res.cost[k]) == pytest.approx(ref, rel=16 * EPS)
+        assert_is_eq15(res.cost[k], member, X, Y[:, k : k + 1])
 
 
 def test_seeds_outputs_batch(data, output_runs):
@@ -234,7 +289,7 @@ def test_interrupt_between_chunks_keeps_last_chunk(data):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b[2]))
     np.testing.assert_array_equal(res.history[:21], full.history[:21])
     assert np.all(np.isnan(res.history[21:]))
-    assert float(res.cost) == pytest.approx(numpy_cost(res.params, X, Y[:, :1]), rel=16 * EPS)
+    assert_is_eq15(float(res.cost), res.params, X, Y[:, :1])
 
 
 def test_snapshots_follow_history(data):
@@ -249,7 +304,7 @@ def test_snapshots_follow_history(data):
         np.testing.assert_array_equal(np.asarray(b[-1]), np.asarray(a))
     for j, it in enumerate(res.snapshot_iters):
         snap = [np.asarray(s[j]) for s in res.snapshots]
-        assert res.history[it] == pytest.approx(numpy_cost(snap, X, Y[:, :1]), rel=16 * EPS)
+        assert_is_eq15(res.history[it], snap, X, Y[:, :1])
 
 
 def test_progress_bar(data, scg_single, capsys):
@@ -268,10 +323,13 @@ def test_float32_warns_for_scg_only(data):
         res = train(p, X.astype(np.float32), Y[:, :1].astype(np.float32), max_iters=10)
     assert res.params[0].dtype == jnp.float32 and res.history.dtype == np.float32
     assert np.all(np.isfinite(res.history))
-    # float32 cost agrees with the float64 Eq. 15 of the same float32 weights to float32 rounding
+    # float32 cost agrees with the float64 Eq. 15 of the same float32 weights to float32 rounding:
+    # network_cost_bound with float32's u and ulp, plus the float64 reference's own (tiny) bound
     w64 = [np.asarray(w, np.float64) for w in res.params]
-    ref = numpy_cost(w64, X.astype(np.float32), Y[:, :1].astype(np.float32))
-    assert float(res.cost) == pytest.approx(ref, rel=64 * float(np.finfo(np.float32).eps))
+    X32, Y32 = X.astype(np.float32), Y[:, :1].astype(np.float32)
+    ref = numpy_cost(w64, X32, Y32)
+    bound = network_cost_bound(w64, X32, Y32, dtype=np.float32) + network_cost_bound(w64, X32, Y32)
+    assert abs(float(res.cost) - ref) <= bound
     # float64 inputs cast by dtype= (the same executable: the problem signature is the same)
     with pytest.warns(UserWarning, match="float32"):
         again = train(p, X, Y[:, :1], max_iters=10, dtype="float32")
