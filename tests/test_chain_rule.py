@@ -39,6 +39,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("layout,sizes,gain", CASES)
+@pytest.mark.slow
 def test_chain_rule_equals_autodiff(layout, sizes, gain):
     model, X = make_model(sizes, layout, gain, seed=len(sizes))
     jc = chain_rule_jacobian(model, X)
@@ -94,6 +95,7 @@ def test_chain_rule_scaled_has_the_scaled_jacobian():
     assert rel_error(got[None], want[None]) <= 1e-12
 
 
+@pytest.mark.slow
 def test_check_on_a_stack_of_seeds():
     model, X = make_model((5, 1, 13, 1), "per_output", 1.0, seed=1, seeds=3)
     report = check_chain_rule(model, X)
@@ -113,6 +115,7 @@ def test_check_detects_a_wrong_jacobian(monkeypatch):
     assert not check_chain_rule(model, X, rtol=1e-10)["ok"]
 
 
+@pytest.mark.slow
 def test_float32_model_checks_against_float32_eps():
     model, X = make_model((5, 6, 3), "joint", 1.0, seed=3)
     m32 = model.replace(

@@ -45,6 +45,7 @@ def sensors_csv(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_data_raw_subprocess_equals_the_library_chain(sensors_csv):
     d = sensors_csv.parent
     r = _cli("data", "raw", sensors_csv.name, "-o", "flight.csv", cwd=d)
@@ -68,6 +69,7 @@ def test_data_raw_subprocess_equals_the_library_chain(sensors_csv):
     assert r.returncode == 0 and "Cn_dr" in r.stdout, r.stderr
 
 
+@pytest.mark.slow
 def test_data_raw_options_and_bad_input(sensors_csv, tmp_path, capsys):
     out = tmp_path / "f.csv"
     assert main(["data", "raw", str(sensors_csv), "-o", str(out), "--biases", "none",
@@ -156,6 +158,7 @@ def test_repeated_time_warns_with_file_and_line(tmp_path):
         read_csv(q)
 
 
+@pytest.mark.slow
 def test_cli_prints_a_warning_as_one_line(tmp_path):
     """A warning raised under a command reaches the user as one line naming the command."""
     p = tmp_path / "dup.csv"

@@ -105,6 +105,7 @@ def test_derive_warns_outside_training_range(tmp_path, flight_csv):
     assert mask.sum() == 2 and mask[3, 0] and mask[7, 4]
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line(tmp_path, flight_csv):
     r = aeroderiv("fit", tmp_path / "missing.csv", "-o", tmp_path / "o")
     _one_line_error(r, "missing.csv")

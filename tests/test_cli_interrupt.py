@@ -101,6 +101,7 @@ def test_a_folder_made_by_a_failed_run_is_taken_away(tmp_path):
     assert kept.is_dir() and not (tmp_path / "a").exists() and (full / "x.txt").is_file()
 
 
+@pytest.mark.slow
 def test_bad_channel_fails_before_any_folder(flight_csv, tmp_path):
     from aeroderiv_jax.cli import main
 

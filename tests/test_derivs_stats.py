@@ -160,6 +160,7 @@ def test_reconstruct_from_table_is_the_linear_model(data):
         reconstruct_from_table(table, X, INPUTS, OUTPUTS)
 
 
+@pytest.mark.slow
 def test_method_tables_equal_their_parts(data):
     X, Y = data
     model = model_for(data, layout="joint")
@@ -243,6 +244,7 @@ def test_table2_markdown_layout():
         results_markdown({"CY_0": {"avg": "x", "rstd_pct": 1}})
 
 
+@pytest.mark.slow
 def test_rms_history_reads_the_trainers_snapshots(data):
     """The layout TrainResult.snapshots has (batch..., n_snapshots, ...): iterate 0 is the initial
     params, the last one the final params (keep_every divides the iterations)."""

@@ -174,6 +174,7 @@ def test_ar_fit_recovers_a_known_ar1_and_white_noise_is_order_zero():
     assert len(ar_fit(rng.normal(size=n))) == 0 or abs(ar_fit(rng.normal(size=n))[0]) < 5 / math.sqrt(n)
 
 
+@pytest.mark.slow
 def test_hac_covariance_matches_the_eem_estimator():
     from aeroderiv_jax.eem import colored_covariance
 

@@ -77,6 +77,7 @@ def test_clean_control_reports_nothing(flights):
     assert max(abs(c["t_white"]) for c in res.naming.candidates) > max(abs(c["t"]) for c in res.naming.candidates)
 
 
+@pytest.mark.slow
 def test_simulation_matches_the_project_simulator_and_converges(flights):
     """The reduced equations of motion (measured V, rho as inputs) against the 6-DOF simulator
     on the noise-free clean flight with the true derivatives: the error comes from the linear

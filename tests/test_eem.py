@@ -85,6 +85,7 @@ def _colored_loops(A, v, segments, max_lag):
 
 
 @pytest.mark.parametrize("max_lag", [None, 4])
+@pytest.mark.slow
 def test_colored_bound_matches_double_loop(max_lag):
     t, X, Z, _ = _synthetic(n=70, seed=3)
     X = X[:, :2]
@@ -105,6 +106,7 @@ def test_colored_bound_matches_double_loop(max_lag):
 
 
 @pytest.mark.parametrize("max_lag", [None, 30])
+@pytest.mark.slow
 def test_colored_bound_on_ar1_residuals(max_lag):
     """AR(1) noise, rho = 0.8, covariance S_ij = s^2 rho^|i-j| / (1 - rho^2). The true
     parameter covariance is (A'A)^-1 A' S A (A'A)^-1; the white bound misses it by about

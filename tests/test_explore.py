@@ -59,6 +59,7 @@ def _f(m, s):
     return lambda x: np.asarray(predict(one, x))
 
 
+@pytest.mark.slow
 def test_hessian_and_third_maps_against_finite_differences():
     m, X = _model()
     X = X[:4]
@@ -83,6 +84,7 @@ def test_hessian_and_third_maps_against_finite_differences():
         np.testing.assert_allclose(T[..., c], fd, rtol=1e-4, atol=1e-6 * np.abs(T).max())
 
 
+@pytest.mark.slow
 def test_taylor_along_equals_the_contracted_derivative_tensors():
     m, X = _model(layout="per_output", sizes=(3, 5, 4, 1))
     v = np.array([0.02, -0.003, 0.01])
@@ -94,6 +96,7 @@ def test_taylor_along_equals_the_contracted_derivative_tensors():
     np.testing.assert_allclose(J[:, :, 2], np.einsum("skjabc,a,b,c->skj", D3, v, v, v), rtol=1e-10, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_paper_architecture_warns_and_is_rank_one():
     m, X = _model(sizes=(3, 1, 13, 1), layout="per_output")
     assert bottleneck_width(m) == 1
@@ -186,6 +189,7 @@ def test_derivative_envelope_against_numpy():
     assert (np.diff(env.mean, axis=0) > 0).all()
 
 
+@pytest.mark.slow
 def test_derivative_surface_against_finite_differences():
     m, X = _model()
     surf = derivative_surface(m, X, ("beta", "dr"), "Cn", ("dr",), n=5)
@@ -235,6 +239,7 @@ def trained():
     return study(seed_keys(0, 4), (X, Y), cfg), X, Y
 
 
+@pytest.mark.slow
 def test_exploration_finds_the_known_terms(trained):
     """A trained general network: the two planted terms come out on top, consistent across seeds,
     and the others are small and inconsistent. Their values approach the truth as the fit
@@ -259,6 +264,7 @@ def test_exploration_finds_the_known_terms(trained):
     assert slope == pytest.approx(-1.2, rel=0.15)
 
 
+@pytest.mark.slow
 def test_figures(trained):
     res, X, Y = trained
     ts = term_consistency(res.model, X, Y)

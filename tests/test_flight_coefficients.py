@@ -220,6 +220,7 @@ def clean_twin():
     return simulate_flight(ATTAS, seed=0, noise=None)
 
 
+@pytest.mark.slow
 def test_matched_chain_removes_the_bias_of_the_papers_chain(clean_twin):
     """The noise-free ATTAS twin (a linear truth) through both chains, then the equation-error
     fit: the paper's chain (smoothed angular accelerations against unsmoothed rates and

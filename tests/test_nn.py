@@ -36,6 +36,7 @@ def numpy_forward(params, a, lam):
 
 @pytest.mark.parametrize("sizes", [(5, 13, 3), (5, 1, 13, 1), (3, 4, 6, 5, 2)])
 @pytest.mark.parametrize("gain", [1.0, 2.5])
+@pytest.mark.slow
 def test_forward_matches_numpy(sizes, gain):
     params = init_network(jax.random.PRNGKey(1), sizes, init="normal", scale=0.8)
     A = np.random.default_rng(0).uniform(-0.9, 0.9, (7, sizes[0]))
@@ -60,6 +61,7 @@ def test_activation_is_eq8_and_stable():
     np.testing.assert_allclose(activation_derivative(jnp.asarray(a), 1.3), fd, rtol=1e-7, atol=5e-10)
 
 
+@pytest.mark.slow
 def test_shapes_and_init_distributions():
     p = init_network(jax.random.PRNGKey(0), (5, 1, 13, 1))
     assert [w.shape for w in p] == [(6, 1), (2, 13), (14, 1)]
@@ -74,6 +76,7 @@ def test_shapes_and_init_distributions():
         init_network(jax.random.PRNGKey(0), (5,))
 
 
+@pytest.mark.slow
 def test_stack_equals_individual_networks():
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
     stack = init_stack(keys, (5, 6, 2))
@@ -113,6 +116,7 @@ def test_constant_channel_is_named():
 
 
 @pytest.mark.parametrize("layout", ["joint", "per_output"])
+@pytest.mark.slow
 def test_model_predict_physical(layout):
     rng = np.random.default_rng(1)
     X = rng.normal(size=(20, 3))

@@ -15,6 +15,7 @@ def twin():
     return simulate_flight(noise=None, manoeuvres=manoeuvres_by_name(["ail", "rud"]))
 
 
+@pytest.mark.slow
 def test_sensitivities_equal_central_differences(twin):
     m = O.lateral_6dof()
     short = twin.select(np.r_[140:220, 751 + 150:751 + 230])

@@ -2,11 +2,13 @@
 jacfwd output-error fit: the same cost, the same minimum."""
 
 import numpy as np
+import pytest
 
 from aeroderiv_jax import oem as O
 from benchmarks.peers.oem_fd import TC01_NAMES, oem_fd, simulate
 
 
+@pytest.mark.slow
 def test_peer_equals_ours_on_a_short_tc01_segment(attas_path):
     d = O.tc01_data(attas_path / "fAttasAilRud1.asc")
     d = O.oem_data([d.z[0][:120]], [d.u[0][:120]], d.dt, [d.x0[0]])

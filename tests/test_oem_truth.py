@@ -44,6 +44,7 @@ def _case(name, rng, n=80):
 
 
 @pytest.mark.parametrize("name", ["lateral", "lateral_pr", "short_period", "hfb320_longitudinal"])
+@pytest.mark.slow
 def test_sensitivities_equal_central_differences(name):
     """jacfwd through the RK4 recursion equals central differences of the simulation.
 
@@ -72,6 +73,7 @@ def _scalar_model():
                       output=lambda x, u, th: x)
 
 
+@pytest.mark.slow
 def test_known_truth_recovered_and_bound_matches_scatter():
     """Short period with known theta, two segments, estimated initial states; 24 noise
     realisations: estimates within 4 CRB of the truth, the CRB within 35% of the scatter."""
@@ -103,6 +105,7 @@ def test_known_truth_recovered_and_bound_matches_scatter():
     assert {"x0_alpha_0", "x0_q_1"} <= set(r.names)
 
 
+@pytest.mark.slow
 def test_crb_equals_analytic_value_on_a_scalar_case():
     """x' = a x + b u, y = x, u = 1 from x0 = 0 (no noise in the bound's formula): the bound is
     sqrt([F^-1]) with F = sum_k s_k s_k^T / R and s_k the analytic sensitivities."""
@@ -125,6 +128,7 @@ def test_crb_equals_analytic_value_on_a_scalar_case():
     assert np.allclose([r.crb["a"], r.crb["b"]], np.sqrt(np.diag(np.linalg.inv(F))), rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_divergent_start_returns_diverged_with_finite_estimates():
     m = O.short_period()
     rng = np.random.default_rng(0)

@@ -127,6 +127,7 @@ def assert_close_normwise(got, want, rtol):
 # --------------------------------------------------------------------------- exactness
 @pytest.mark.parametrize("layout,sizes", [("joint", (5, 7, 3)), ("per_output", (5, 6, 1))])
 @pytest.mark.parametrize("gain", [1.0, 2.3])
+@pytest.mark.slow
 def test_one_hidden_layer_against_analytic(layout, sizes, gain):
     model, X = random_model(sizes, layout, gain)
     J, H, T = pdm(model, X), pdm_hessian(model, X), pdm_third(model, X)
@@ -147,6 +148,7 @@ def test_one_hidden_layer_against_analytic(layout, sizes, gain):
         ("per_output", (5, 3, 4, 2, 1)),
     ],
 )
+@pytest.mark.slow
 def test_jacobian_deep_networks_against_numpy_forward_mode(layout, sizes):
     model, X = random_model(sizes, layout, gain=1.4, seed=3)
     assert_close_normwise(pdm(model, X), np.stack([np_jacobian(model, x) for x in X]), RTOL)
@@ -159,6 +161,7 @@ def _fd(fun, x, h):
 
 
 @pytest.mark.parametrize("layout,sizes", [("joint", (5, 6, 4, 3)), ("per_output", (5, 3, 4, 1))])
+@pytest.mark.slow
 def test_higher_orders_deep_networks_converge_like_h_squared(layout, sizes):
     """Hessian = limit of central differences of the NumPy Jacobian, third = that of the Hessian.
 
@@ -179,6 +182,7 @@ def test_higher_orders_deep_networks_converge_like_h_squared(layout, sizes):
         assert 0.2 < errs[1] / errs[0] < 0.3 and 0.2 < errs[2] / errs[1] < 0.3  # O(h^2): ratio 1/4
 
 
+@pytest.mark.slow
 def test_pdm_seeds_equals_loop_over_seeds():
     model, X = random_model((5, 1, 13, 1), "per_output", seed=7)
     stack = normal_params(np.random.default_rng(11), (5, 1, 13, 1), (4, 3))
@@ -274,6 +278,7 @@ def linear_case():
     return model, X, Y, tol
 
 
+@pytest.mark.slow
 def test_linear_truth_pdm_recovers_every_derivative_at_every_sample(linear_case):
     model, X, _, tol = linear_case
     D = np.asarray(pdm(model, X))
@@ -282,6 +287,7 @@ def test_linear_truth_pdm_recovers_every_derivative_at_every_sample(linear_case)
     assert np.all(tol.max(1) < 5e-3 * np.abs(TRUTH).max(1))
 
 
+@pytest.mark.slow
 def test_linear_truth_pdm_and_delta_agree_to_four_decimals(linear_case):
     model, X, _, _ = linear_case
     D = np.asarray(pdm(model, X))
@@ -328,6 +334,7 @@ def nonlinear_case():
     return model, X
 
 
+@pytest.mark.slow
 def test_nonlinear_truth_pdm_follows_the_analytic_variation(nonlinear_case):
     model, X = nonlinear_case
     lo, hi = X.min(0), X.max(0)
@@ -342,6 +349,7 @@ def test_nonlinear_truth_pdm_follows_the_analytic_variation(nonlinear_case):
     assert np.corrcoef(D[:, 0], g[:, 0])[0, 1] > 0.9999
 
 
+@pytest.mark.slow
 def test_nonlinear_truth_hessian_recovers_b_and_2c(nonlinear_case):
     """d2C/dx1dx2 = b, d2C/dx1^2 = 2c, d2C/dx2^2 = 0, everywhere.
 

@@ -56,6 +56,7 @@ def _jax_cost(X, Y):
 
 
 @pytest.mark.parametrize("sizes", [SIZES, (4, 3, 2, 2), (3, 2)])
+@pytest.mark.slow
 def test_hand_gradient_matches_autodiff_and_finite_differences(sizes):
     X, Y, w0, unravel = _problem(1, P=50, sizes=sizes)
     E, g = numpy_cost_grad(w0, X, Y, sizes, gain=1.3)
@@ -117,6 +118,7 @@ def _check_against_reference(peer, ref):
     assert w_dev <= 10.0 * max(ref["env_w"], 4 * EPS * np.abs(ref["w"]).max())
 
 
+@pytest.mark.slow
 def test_numpy_scg_iterates_match_ours(reference):
     r = reference
     peer = numpy_scg(r["w0"], r["X"], r["Y"], SIZES, max_iters=K)
@@ -140,6 +142,7 @@ def test_torch_scg_iterates_match_ours(reference):
     _check_against_reference(peer, r)
 
 
+@pytest.mark.slow
 def test_peer_stops_on_a_converged_start():
     """A zero gradient at the start is 'converged' at iteration 0, as ours (CONVERGED)."""
     sizes = (3, 2, 1)

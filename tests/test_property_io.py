@@ -45,6 +45,7 @@ def _read(path):
 
 @SETTINGS
 @given(st.text(max_size=300))
+@pytest.mark.slow
 def test_reader_on_arbitrary_text(tmp_path, text):
     p = tmp_path / "arbitrary.csv"
     p.write_text(text)
@@ -102,6 +103,7 @@ _chain = jax.jit(chain_rule_jacobian)
 @SETTINGS
 @given(st.integers(0, 2**31 - 1), st.sampled_from([(3, 4, 2), (5, 1, 13, 1), (2, 3, 3, 1)]),
        st.floats(0.3, 3.0))
+@pytest.mark.slow
 def test_pdm_finite_and_equal_to_chain_rule_and_differences(seed, sizes, gain):
     rng = np.random.default_rng(seed)
     n_in, n_out = sizes[0], sizes[-1]

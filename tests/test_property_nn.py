@@ -181,6 +181,7 @@ def data_arrays(max_abs):
 
 @SETTINGS
 @given(data_arrays(FMAX / 8), st.sampled_from(TARGETS))
+@pytest.mark.slow
 def test_scaling_round_trip_and_range(X, target):
     """Any finite data with |x| <= FMAX/8, so that the range R = hi - lo is finite and the scale
     factor 1.8/R a normal number (test_scaling_range_overflow_is_an_error covers larger ranges):
@@ -257,6 +258,7 @@ def test_tanh_accuracy():
 
 @SETTINGS
 @given(st.data(), networks(), st.floats(0.1, 3.0, **finite))
+@pytest.mark.slow
 def test_forward_finite_and_batch_equals_loop(data, net, gain):
     """For every finite input that cannot overflow a pre-activation (up to ~1e306 here): finite
     outputs (tanh bounds every hidden unit), and batch, loop and a NumPy transcription agree within
@@ -279,6 +281,7 @@ def test_forward_finite_and_batch_equals_loop(data, net, gain):
 
 @SETTINGS
 @given(st.data(), models())
+@pytest.mark.slow
 def test_predict_finite_batch_equals_loop_and_jacobian_finite(data, model):
     """Physical in, physical out (Eq. 13, network, inverse Eq. 13) for physical inputs up to the
     size whose scaled value cannot overflow a pre-activation; jax.jacfwd of predict is finite."""

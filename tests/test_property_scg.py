@@ -24,6 +24,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -122,6 +123,7 @@ def _flat(params):
 
 @SETTINGS
 @given(problems())
+@pytest.mark.slow
 def test_scg_never_raises_the_cost_and_lambda_stays_positive(problem):
     params, X, Y = problem
     data = (jnp.asarray(X), jnp.asarray(Y))
@@ -180,6 +182,7 @@ def chain_models(draw):
 @settings(max_examples=10, deadline=None, database=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(chain_models())
+@pytest.mark.slow
 def test_chain_rule_equals_autodiff_on_random_architectures(case):
     """Eqs. 16-24 by hand (any number of hidden layers, joint or one network per output) agree
     with jax.jacfwd within the forward-error bound that check_chain_rule derives from eps."""

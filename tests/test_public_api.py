@@ -40,6 +40,7 @@ def test_lazy_top_level_names_are_the_subpackages_objects():
         ad.no_such_name
 
 
+@pytest.mark.slow
 def test_import_does_not_load_the_heavy_subpackages():
     import subprocess
     import sys

@@ -47,6 +47,7 @@ def test_noise_bound_is_students_t_with_a_bonferroni_share():
     assert 3.5 < noise_sigmas(16) < 3.8
 
 
+@pytest.mark.slow
 def test_the_chain_is_named_and_checked(tmp_path):
     """--chain matched on the twin: the other chain is the paper's, every label says so, and a
     flight from the wrong chain is refused."""

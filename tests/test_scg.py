@@ -158,6 +158,7 @@ ITERATE_RTOL = 100 * EPS / 1e-4
     [((rosenbrock, rosenbrock_grad), [-1.2, 1.0]), ((wavy, wavy_grad), [0.05, 0.05, 0.05, 0.05])],
     ids=["rosenbrock", "wavy"],
 )
+@pytest.mark.slow
 def test_iterates_match_numpy_transcription(problem, w0, step8):
     value, gradient = problem
     n_iter = 12
@@ -208,6 +209,7 @@ def spd_problem(n=10, cond=100.0, seed=0):
 
 
 @pytest.mark.parametrize("cond", [10.0, 100.0])
+@pytest.mark.slow
 def test_quadratic_reaches_linear_solution_in_n_steps(cond):
     """With lambda_1 -> 0 SCG is conjugate gradients: n steps in exact arithmetic."""
     n = 10
@@ -242,6 +244,7 @@ def test_quadratic_reaches_linear_solution_in_n_steps(cond):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.slow
 def test_quadratic_default_lambda_reaches_solution_to_cost_precision(seed):
     """lambda_1 = 1e-6 perturbs the first cycle's step lengths by ~lambda_1/lambda_min, so the
     gradient after n steps is only ~1e-5 |g_0|; the restart after N = n successful steps starts
@@ -272,6 +275,7 @@ def test_rosenbrock_reaches_minimum():
     assert np.linalg.norm(np.asarray(out.params) - 1.0) <= bound
 
 
+@pytest.mark.slow
 def test_exact_hvp_agrees_with_finite_difference_on_quadratic():
     n = 10
     A, b = spd_problem(n, seed=3)
@@ -324,6 +328,7 @@ def test_nan_cost_at_start_is_nonfinite_not_converged():
     assert np.all(np.isfinite(np.asarray(out.params)))
 
 
+@pytest.mark.slow
 def test_nan_mid_run_keeps_last_finite_params():
     # minimum at x0 = 10 lies beyond the domain x0 < 4 of the sqrt: the long first step
     # leaves it, the cost turns NaN and SCG must stop there with the previous iterate
@@ -369,6 +374,7 @@ def running_prefix(states):
     return out
 
 
+@pytest.mark.slow
 def test_failed_pass_counts_as_iteration_and_repeats_cost():
     fun = as_jax(rosenbrock, rosenbrock_grad)
     x0 = [-1.2, 1.0]
@@ -425,6 +431,7 @@ def test_config_rejects_out_of_range(kwargs):
         ScgConfig(**kwargs)
 
 
+@pytest.mark.slow
 def test_pytree_params_and_vmap_over_starts():
     """Pytree params are flattened with ravel_pytree; a vmapped run equals single runs."""
     A, b = spd_problem(4, cond=10.0, seed=2)

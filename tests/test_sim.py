@@ -190,6 +190,7 @@ def _rk4_case(n=51):
     return tr, controls, thrust
 
 
+@pytest.mark.slow
 def test_rk4_against_solve_ivp_reference():
     """RK4 (lax.scan) against DOP853 on an independent NumPy transcription: fourth order."""
     n, dt = 51, 0.04
@@ -217,6 +218,7 @@ def test_rk4_against_solve_ivp_reference():
     assert errs[-1] > 100 * 1e-13  # the reference is far more accurate than the finest RK4
 
 
+@pytest.mark.slow
 def test_state_derivative_matches_numpy_transcription():
     tr, controls, thrust = _rk4_case()
     f = np_eom(ATTAS, dict(ATTAS_DERIVATIVES), tr.rho)
@@ -234,6 +236,7 @@ def test_state_derivative_matches_numpy_transcription():
 
 # ---------------------------------------------------------------- trim
 @pytest.mark.parametrize("lateral", ["bank", "sideslip"])
+@pytest.mark.slow
 def test_trim_is_steady(lateral):
     aero = attas_aero()
     tr = trim(ATTAS, aero, 130.5, 0.730, lateral=lateral)
@@ -258,6 +261,7 @@ def test_trim_is_steady(lateral):
     assert dev.max() <= (n - 1) * substeps * EPS * tr.V
 
 
+@pytest.mark.slow
 def test_trim_with_extra_terms_and_bad_input():
     terms = [{"coefficient": "Cm", "kind": "term", "factors": {"alpha": 2}, "value": -3.0}]
     aero = attas_aero(terms)
@@ -359,6 +363,7 @@ def test_outputs_consistent_with_equations_of_motion(clean_flight):
             assert np.max(np.abs(fdiff - fd[wd][idx])) <= 1.5 * bound, w
 
 
+@pytest.mark.slow
 def test_accelerometer_is_the_specific_force_at_its_position(clean_flight):
     """Independent route: a_acc = R^T (d^2 r_P / dt^2 - g) with r_P = r_cg + R r_acc (NED),
     second derivative by central differences of the simulated positions."""
@@ -405,6 +410,7 @@ TERMS = [
 ]
 
 
+@pytest.mark.slow
 def test_extra_terms_appear_exactly():
     fd = simulate_flight(noise=None, extra_terms=TERMS, manoeuvres=sim.manoeuvres_by_name(["rud"]))
     x = {k: fd[k] for k in ("alpha", "beta", "pstar", "qstar", "rstar")}
@@ -515,6 +521,7 @@ def test_coloured_noise_statistics():
     assert abs(c[999] - c[998]) < 5 * math.sqrt(1 - a_slow**2) * std
 
 
+@pytest.mark.slow
 def test_sensor_noise_biases_and_meta():
     spec = NoiseSpec(std={"alpha_nb": 0.002, "q": 0.001}, tau={"q": 0.5},
                      bias={"p": 0.01, "az_acc": -0.05}, bias_std={"r": 0.002})
@@ -611,6 +618,7 @@ def test_coefficients_from_raw_on_the_simulated_flight():
 
 
 # ---------------------------------------------------------------- CLI
+@pytest.mark.slow
 def test_cli_simulate(tmp_path, capsys):
     terms = tmp_path / "terms.json"
     terms.write_text(json.dumps(TERMS))

@@ -92,6 +92,7 @@ def network():
 @pytest.mark.parametrize(
     "method, max_iters", [("scg", 600), ("bfgs", 300), ("lm", 100), ("lbfgs", 400)]
 )
+@pytest.mark.slow
 def test_network_minimum_matches_scipy(network, method, max_iters):
     prob, w_ref, lmin = network
     res = train(prob.params0, prob.X, prob.Y, method=method, max_iters=max_iters, gtol=1e-10)
@@ -148,6 +149,7 @@ def quadratic(x):
         (ncg_run, NcgConfig()),
     ],
 )
+@pytest.mark.slow
 def test_quadratic_minimum(run, config):
     A, b = QUAD_A, QUAD_B
     out = run(quadratic, jnp.zeros(8), config, max_iters=300)
@@ -170,6 +172,7 @@ def test_quadratic_minimum(run, config):
     "config",
     [LmConfig(), LmConfig(solver="gauss_newton", linear_solver="qr"), LmConfig(jac="bwd")],
 )
+@pytest.mark.slow
 def test_least_squares_on_linear_residuals(config):
     rng = np.random.default_rng(3)
     B, c = rng.normal(size=(20, 5)), rng.normal(size=20)
@@ -193,16 +196,20 @@ def test_least_squares_on_linear_residuals(config):
 
 
 @pytest.mark.parametrize("method, max_iters", [("bfgs", 300), ("lm", 100), ("lbfgs", 400)])
+@pytest.mark.slow
 def test_nonfinite_start(network, method, max_iters):
     prob, _, _ = network
     bad = (prob.params0[0].at[0, 0].set(jnp.nan),) + tuple(prob.params0[1:])
-    # same problem signature as above: the compiled executables are reused
+    # the same problem signature a second time: the compiled executables are reused (the first
+    # call compiles unless an earlier test of this signature already did)
+    train(bad, prob.X, prob.Y, method=method, max_iters=max_iters, gtol=1e-10)
     res = train(bad, prob.X, prob.Y, method=method, max_iters=max_iters, gtol=1e-10)
     assert res.compile_seconds == 0.0
     assert int(res.status) == Status.NONFINITE and int(res.iterations) == 0
     assert not bool(res.ok) and np.all(np.isnan(res.history[1:]))
 
 
+@pytest.mark.slow
 def test_nonfinite_start_jaxopt_ncg():
     x0 = jnp.zeros(8).at[3].set(jnp.nan)
     out = ncg_run(quadratic, x0, NcgConfig(), max_iters=300)
@@ -220,6 +227,7 @@ def test_jaxopt_is_imported_only_by_its_adapter():
     assert users == ["train/_jaxopt_adapter.py"]
 
 
+@pytest.mark.slow
 def test_import_emits_no_deprecation_warning():
     code = "import aeroderiv_jax.train"
     proc = subprocess.run(

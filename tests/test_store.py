@@ -359,6 +359,7 @@ def test_save_refuses_unusable_models(tmp_path):
     assert not p.exists()
 
 
+@pytest.mark.slow
 def test_float64_model_without_x64_is_an_error_not_a_silent_rounding(tmp_path):
     """A fresh interpreter with JAX's default 32-bit mode (the config is never switched here)."""
     m64 = save_model(tmp_path / "m64.npz", make_model("joint", jnp.float64)[0])

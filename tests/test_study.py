@@ -69,6 +69,7 @@ def _rel(a, b):
 
 
 @pytest.mark.parametrize("sizes", [(5, 1, 13, 1), (3, 20, 6, 2)])
+@pytest.mark.slow
 def test_fused_cost_equals_eq15_and_its_autodiff_gradient(sizes):
     """fused_cost on transposed data against train.cost (nn.forward + jax.grad): the paper's
     5-1-13-1 and two hidden layers, one wider than the unrolled contraction (20 > 16)."""
@@ -87,6 +88,7 @@ def test_fused_cost_equals_eq15_and_its_autodiff_gradient(sizes):
         assert float(jnp.linalg.norm(a - b)) <= tol * float(jnp.linalg.norm(b))
 
 
+@pytest.mark.slow
 def test_init_matches_fitting(data):
     """Seed i of a study starts where seed i of `aeroderiv fit` starts (same keys, same draws)."""
     layout, sizes, p_fit = init_seed_params(FitConfig(arch="paper", seeds=3, seed=7), 5, 3)
@@ -98,6 +100,7 @@ def test_init_matches_fitting(data):
 # ----------------------------------------------------------------------------- equalities
 
 
+@pytest.mark.slow
 def test_vmapped_equals_sequential_seed_by_seed(data):
     keys = seed_keys(0, 3)
     vm = study(keys, data, CFG.replace(block=3), statistics=False)  # one vmapped block of 3 seeds
@@ -109,6 +112,7 @@ def test_vmapped_equals_sequential_seed_by_seed(data):
         np.testing.assert_array_equal(vm.status[s], one.status[0])
 
 
+@pytest.mark.slow
 def test_study_equals_train_seed_by_seed(data):
     """The study's loop (autodiff kernel) against `train`, the project's one entry point, run
     one seed after another: an independent driver of the same SCG."""
@@ -125,6 +129,7 @@ def test_study_equals_train_seed_by_seed(data):
         np.testing.assert_array_equal(res.iterations[s], tr.iterations)
 
 
+@pytest.mark.slow
 def test_chunked_run_equals_one_chunk(data):
     keys = seed_keys(2, 3)
     a = study(keys, data, CFG, statistics=False)
@@ -134,6 +139,7 @@ def test_chunked_run_equals_one_chunk(data):
     np.testing.assert_array_equal(a.history, b.history)
 
 
+@pytest.mark.slow
 def test_sharded_equals_unsharded_on_four_host_devices(tmp_path):
     """XLA_FLAGS must be set before jax is imported: the run happens in a fresh interpreter."""
     script = textwrap.dedent(f"""
@@ -180,6 +186,7 @@ def test_sharded_equals_unsharded_on_four_host_devices(tmp_path):
 # ----------------------------------------------------------------------------- failures
 
 
+@pytest.mark.slow
 def test_a_failing_seed_is_reported_not_fatal(data):
     keys = seed_keys(3, 3)
     clean = study(keys, data, CFG)
@@ -207,6 +214,7 @@ def test_a_failing_seed_is_reported_not_fatal(data):
     assert doc["seeds"][1]["status"][0] == "NONFINITE"
 
 
+@pytest.mark.slow
 def test_every_seed_diverging_is_reported(data):
     cfg = CFG.replace(arch="joint:4", method="gd", method_options=(("learning_rate", 1e4),))
     res = study(seed_keys(0, 2), data, cfg)
@@ -217,6 +225,7 @@ def test_every_seed_diverging_is_reported(data):
     assert json.loads(json.dumps(study_json(res)))["tables"] is None
 
 
+@pytest.mark.slow
 def test_interrupt_between_chunks_returns_the_last_chunk(data):
     keys = seed_keys(2, 3)
     full = study(keys, data, CFG, statistics=False)
@@ -296,6 +305,7 @@ def test_figures_and_json(data):
         fig_seed_bands(res, pairs=[("CY", "beta")])
 
 
+@pytest.mark.slow
 def test_float32_study(data):
     res = study(seed_keys(0, 2), data, CFG.replace(dtype="float32", arch="joint:4"), statistics=False)
     assert res.model.params[0].dtype == np.float32 and res.history.dtype == np.float32
@@ -354,6 +364,7 @@ def _flight_csv(tmp_path, data):
     return write_csv(tmp_path / "flight.csv", FlightData(t, ch, (0,), {}, "flight"))
 
 
+@pytest.mark.slow
 def test_cli_study(tmp_path, data, capsys):
     from aeroderiv_jax.cli import main
 

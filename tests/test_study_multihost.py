@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 REL = 1e-9  # as in test_study: sharded == unsharded to 1e-9 relative
 TIMEOUT = 180.0
@@ -129,6 +130,7 @@ def _rel_params(a, b):
     return max(float(np.linalg.norm(x - y) / np.linalg.norm(y)) for x, y in zip(a, b))
 
 
+@pytest.mark.slow
 def test_two_processes_equal_the_unsharded_study(tmp_path):
     # the caller's XLA flags (e.g. --xla_cpu_max_isa, tests/README.md) go to all three processes;
     # the hosts get 2 devices each on top

@@ -93,6 +93,7 @@ _RUNS = [
 
 
 @pytest.mark.parametrize("run, config, fun", _RUNS, ids=[r[0].__name__ for r in _RUNS])
+@pytest.mark.slow
 def test_run_takes_the_data_as_arguments_without_recompiling(run, config, fun):
     """``*_run(fun, params, config, max_iters, args=data)`` calls ``fun(params, data)`` with the
     data traced: new data of the same shapes reuse the compiled program (fun is not traced
@@ -122,6 +123,7 @@ def _cost_and_residuals(p, X, Y, gain):
 
 
 @pytest.mark.parametrize("gain", [1.0, 2.0])
+@pytest.mark.slow
 def test_cost_and_residuals_are_eq15(data, gain):
     X, Y = data
     p = init_network(jax.random.PRNGKey(3), (5, 4, 3, 3), init="normal", scale=0.7)
@@ -138,6 +140,7 @@ def scg_single(data):
     return p, train(p, X, Y[:, :1], method="scg", max_iters=N_ITERS)
 
 
+@pytest.mark.slow
 def test_result_record(data, scg_single):
     X, Y = data
     p, r = scg_single
@@ -157,6 +160,7 @@ def test_result_record(data, scg_single):
     assert bool(r.ok) and "iteration limit" in r.message
 
 
+@pytest.mark.slow
 def test_scg_beats_gradient_descent(data, scg_single):
     """Table 1: after the same number of iterations SCG is far below gradient descent."""
     X, Y = data
@@ -193,6 +197,7 @@ def seed_runs(data):
     return stack, singles
 
 
+@pytest.mark.slow
 def test_vmapped_seeds_equal_python_loop(data, seed_runs):
     X, Y = data
     stack, singles = seed_runs
@@ -206,6 +211,7 @@ def test_vmapped_seeds_equal_python_loop(data, seed_runs):
         assert int(batched.n_fun[i]) == int(s.n_fun)
 
 
+@pytest.mark.slow
 def test_nan_member_does_not_sink_the_batch(data, seed_runs):
     X, Y = data
     stack, singles = seed_runs
@@ -230,6 +236,7 @@ def output_runs(data):
     return stack, singles
 
 
+@pytest.mark.slow
 def test_outputs_batch_equals_each_output_alone(data, output_runs):
     X, Y = data
     stack, singles = output_runs
@@ -244,6 +251,7 @@ def test_outputs_batch_equals_each_output_alone(data, output_runs):
         assert_is_eq15(res.cost[k], member, X, Y[:, k : k + 1])
 
 
+@pytest.mark.slow
 def test_seeds_outputs_batch(data, output_runs):
     X, Y = data
     stack, singles = output_runs
@@ -269,6 +277,7 @@ def test_chunked_run_equals_one_chunk(data, scg_single):
     assert chunked.compile_seconds == 0.0  # same problem: the executables are reused
 
 
+@pytest.mark.slow
 def test_interrupt_between_chunks_keeps_last_chunk(data):
     X, Y = data
     p = init_network(jax.random.PRNGKey(0), (5, 6, 1))
@@ -316,6 +325,7 @@ def test_progress_bar(data, scg_single, capsys):
     assert "train scg" in err and f"{N_ITERS}/{N_ITERS}" in err
 
 
+@pytest.mark.slow
 def test_float32_warns_for_scg_only(data):
     X, Y = data
     p = init_network(jax.random.PRNGKey(0), (5, 6, 1), dtype=jnp.float32)
@@ -346,6 +356,7 @@ def test_zero_gradient_start_converges_at_zero(data):
     assert "converged" in res.message
 
 
+@pytest.mark.slow
 def test_nonfinite_params_and_divergent_gd(data):
     X, Y = data
     p = init_network(jax.random.PRNGKey(0), (5, 6, 1))
@@ -395,6 +406,7 @@ def test_bad_arguments(data, kwargs, match):
         train(p, X, Y[:, :1], **{"max_iters": 5, **kwargs})
 
 
+@pytest.mark.slow
 def test_bad_shapes(data):
     X, Y = data
     p = init_network(jax.random.PRNGKey(0), (5, 6, 1))

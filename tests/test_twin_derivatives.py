@@ -66,6 +66,7 @@ def test_twin_rates_follow_the_projects_normalisation(clean_twin):
         np.testing.assert_allclose(fd[ch], ref, rtol=0, atol=4 * EPS * np.abs(ref).max(), err_msg=ch)
 
 
+@pytest.mark.slow
 def test_eem_on_the_exact_twin_recovers_its_own_coefficients(clean_twin):
     """The project's EEM on the noise-free twin's exact CG channels, with q* recomputed from the
     true rate as q cbar/(2V) (aircraft.py's definition, not the simulator's channel), returns the
@@ -85,6 +86,7 @@ def test_eem_on_the_exact_twin_recovers_its_own_coefficients(clean_twin):
         assert abs(tab[key]["avg"] - value) <= 1e5 * EPS * max(1.0, abs(value)), (key, tab[key]["avg"], value)
 
 
+@pytest.mark.slow
 def test_raw_sensor_chain_on_the_twin_recovers_its_coefficients(clean_twin):
     """The twin's raw sensors through the matched coefficient chain (flight/: its own p*, q*, r*),
     then the EEM: every derivative of |value| >= 0.04, lateral and longitudinal, within 0.5% of the
