@@ -10,7 +10,7 @@ from aeroderiv_jax._io import sha256_file
 from aeroderiv_jax._keys import lateral_keys
 from aeroderiv_jax.cli import main
 from aeroderiv_jax.eem import eem, eem_table
-from aeroderiv_jax.flight import PAPER_FILES, load_paper_flight, read_csv
+from aeroderiv_jax.flight import PAPER_FILES, load_paper_flight, read_attas, read_csv
 
 COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar CX CY CZ CD CL Cl Cm Cn".split()
 
@@ -23,7 +23,8 @@ def paper_csv(attas_path, tmp_path_factory):
 
 
 def test_data_writes_csv_and_sidecar(paper_csv, attas_path):
-    assert paper_csv.read_text().splitlines()[0].split(",") == COLUMNS
+    # the records' Mach number (channel 31) rides along for the models that need it
+    assert paper_csv.read_text().splitlines()[0].split(",") == COLUMNS + ["mach"]
     side = json.loads(paper_csv.with_suffix(".json").read_text())
     assert side["segments"] == [0, 626, 1377] and side["n_samples"] == 2128
     assert side["moment_ref_length"] == 10.75 and side["aircraft"]["span"] == 21.5
@@ -33,6 +34,8 @@ def test_data_writes_csv_and_sidecar(paper_csv, attas_path):
     assert f.segments == ref.segments
     for c in COLUMNS[1:]:
         np.testing.assert_array_equal(f[c], ref[c], err_msg=c)  # the CSV round trip is exact
+    raw = read_attas([attas_path / n for n in PAPER_FILES])
+    np.testing.assert_array_equal(f["mach"], raw["mach"])
 
 
 def test_data_matched_chain(attas_path, tmp_path):

@@ -60,6 +60,18 @@ def test_tc04_hfb320_matches_fvsysid(attas_path):
     white = np.array([res.crb[n] for n in res.names])
     assert np.all(np.isfinite(col)) and np.median(col / white) > 1.0
     assert res.rstd["Cm_q"] == pytest.approx(100 * res.crb["Cm_q"] / abs(res.estimates["Cm_q"]))
+    assert res.colored_method == "morelli" and res.max_lag is None
+    # the EEM's estimator with a Bartlett window cut at lag 0 keeps R_vv(0) alone: with R
+    # estimated in full (not diagonal) R_vv(0) = R at the estimates, the middle matrix is the
+    # information matrix itself, and the bounds are the white ones
+    data = O.tc04_data(attas_path / "hfb320_1_10.asc")
+    full = O.oem(O.hfb320_longitudinal(), data, diagonal_R=False, colored="newey-west", max_lag=0)
+    assert full.colored_method == "newey-west" and full.max_lag == 0
+    for n in full.names:
+        assert full.crb_colored[n] == pytest.approx(full.crb[n], rel=1e-6), n
+    with pytest.raises(AeroderivError, match="max_lag"):
+        O.oem(O.hfb320_longitudinal(), O.tc04_data(attas_path / "hfb320_1_10.asc"),
+              colored="newey-west")
 
 
 def test_input_hold_is_not_fvsysids_convention(attas_path):

@@ -1,17 +1,17 @@
-"""``aeroderiv oem`` run as a user runs it (subprocess): FVSysID's TC01, and bad input."""
+"""``aeroderiv oem`` run as a user runs it (the command's ``main`` in-process, outputs captured:
+tests/_cli.py): FVSysID's TC01, TC27 from the record and from the project CSV, the unstable
+aircraft, and bad input."""
 
 import json
-import subprocess
-import sys
 
 import pytest
+from _cli import run_cli
 
 from test_oem import TC01
 
 
 def _run(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "aeroderiv_jax", "oem", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return run_cli("oem", *args, cwd=cwd)
 
 
 @pytest.mark.slow
@@ -62,3 +62,77 @@ def test_bad_input_one_line(attas_path, tmp_path):
                  for n in names) for i in range(10)) + "\n")
     err = _one_line(_run(csv, "--model", "lateral_6dof", cwd=tmp_path))
     assert "flight.csv" in err and "ay" in err
+
+
+def _data(*args, cwd):
+    return run_cli("data", *args, cwd=cwd)
+
+
+@pytest.mark.slow
+@pytest.mark.real_data
+def test_unstable_csv_and_methods(attas_path, tmp_path):
+    """``data unstable`` writes t,dplt,w,q,de,az; ``oem --method stabilized`` gives FVSysID's
+    TC09; plain output error exits 1 and says it is not a success."""
+    from test_oem_unstable import FVSYSID
+
+    csv = tmp_path / "u.csv"
+    p = _data("unstable", attas_path / "unStabAC_sim.asc", "-o", csv, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "t,dplt,w,q,de,az" and len(lines) == 252
+    out = tmp_path / "stab.json"
+    p = _run(csv, "--model", "unstable_short_period", "--method", "stabilized", "--json", out,
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    assert doc["success"] and doc["stable"] is False and doc["iterations"] == 7
+    for name, (value, crb) in FVSYSID["stabilized"][1].items():
+        assert abs(doc["estimates"][name] - value) <= 2 * crb, name
+    out = tmp_path / "plain.json"
+    p = _run(csv, "--model", "unstable_short_period", "--method", "plain", "--json", out,
+             cwd=tmp_path)
+    assert p.returncode == 1, p.stderr
+    assert "NOT a success" in p.stdout and "fit poor" in p.stdout
+    doc = json.loads(out.read_text())
+    assert doc["status"] == "converged" and not doc["success"] and doc["fit_quality"] == "poor"
+    assert doc["stable"] is True
+
+
+@pytest.mark.real_data
+def test_unstable_bad_input_one_line(attas_path, tmp_path):
+    rec = attas_path / "unStabAC_sim.asc"
+    err = _one_line(_run(rec, "--model", "unstable_short_period", "--method", "magic",
+                         cwd=tmp_path))
+    assert "--method" in err and "magic" in err and "stabilized" in err
+    err = _one_line(_run(rec, "--model", "lateral", "--method", "plain", cwd=tmp_path))
+    assert "--method" in err and "unstable_short_period" in err
+    err = _one_line(_data("unstable", tmp_path / "nope.asc", "-o", tmp_path / "u.csv",
+                          cwd=tmp_path))
+    assert "nope.asc" in err and "not found" in err
+
+
+@pytest.mark.slow
+@pytest.mark.real_data
+def test_stall_kirchhoff_record_and_csv(attas_path, tmp_path):
+    """The record itself (Mach = channel 31) gives FVSysID's TC27; so does the project CSV
+    that `aeroderiv data attas` writes from it (its ``mach`` column is channel 31)."""
+    from test_oem_stall import TC27
+
+    rec = attas_path / "fAttas_qst01.asc"
+    out = tmp_path / "rec.json"
+    p = _run(rec, "--model", "stall_kirchhoff", "--json", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    assert doc["iterations"] == 7 and doc["success"]
+    for name, (value, crb) in TC27.items():
+        assert abs(doc["estimates"][name] - value) <= 2 * crb, name
+    csv = tmp_path / "q1.csv"
+    assert _data("attas", rec, "-o", csv, cwd=tmp_path).returncode == 0
+    out = tmp_path / "csv.json"
+    p = _run(csv, "--model", "stall_kirchhoff", "--json", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "ISA" not in p.stdout
+    doc2 = json.loads(out.read_text())
+    assert doc2["status"] == "converged" and doc2["success"]
+    for name, (value, crb) in TC27.items():
+        assert abs(doc2["estimates"][name] - value) <= 2 * crb, name

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from aeroderiv_jax import oem as O
-from aeroderiv_jax.oem._crb import colored_middle, colored_middle_direct
+from aeroderiv_jax._colored import colored_middle
+from aeroderiv_jax.oem._crb import colored_middle_direct
 from aeroderiv_jax.train import Status
 
 

@@ -14,6 +14,10 @@ CG, SI) and beside it ``flight.json`` (aircraft with its reference lengths, segm
 preprocessing, source files with their SHA-256, provenance; for ``raw`` also the truth and extra
 terms of a simulated input).
 
+``twin-otter`` reads a SIDPAC ``.mat`` record (the NASA Twin Otter's, channels checked against
+their labels) and writes its CG channels and CZ, Cm; ``hfb320`` writes the longitudinal channels
+of the HFB-320 record (``hfb320_1_10.asc``) in the project vocabulary (see docs/csv-format.md).
+
 Options may come before or after the files: each source is its own sub-command, so the files are
 the only positional arguments of its parser.
 """
@@ -109,6 +113,8 @@ def register(subparsers) -> None:
                    "ATTAS Elv1/Ail1/Rud1 records) or a JSON object {channel: bias}")
     _add_common(r)
     r.set_defaults(func=run_raw)
+    _register_twin_otter_hfb320(sources)
+    _register_unstable(sources)
 
 
 def _parse_rows(text: str) -> list[int]:
@@ -178,6 +184,8 @@ def _report(out: Path, side: Path, fd, aircraft) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .._io import provenance
     from ..aircraft import ATTAS, load_aircraft
     from ..flight import PAPER_FILES, attas_dir, read_attas
@@ -197,7 +205,11 @@ def run(args: argparse.Namespace) -> int:
     aircraft = load_aircraft(args.aircraft) if args.aircraft else ATTAS
     raw = read_attas(files, segments=_parse_rows(args.segments), kind=args.kind)
     fd = _chain(args, raw, aircraft)
-    write_csv(out, fd, columns=CSV_COLUMNS)
+    columns = CSV_COLUMNS
+    if "mach" in raw and "mach" not in fd:  # the recorded Mach number (air data: no CG transfer)
+        fd = fd.with_channels(mach=np.asarray(raw["mach"], float))
+        columns = CSV_COLUMNS + ["mach"]
+    write_csv(out, fd, columns=columns)
     config = {
         "source": args.source,
         "segments_rows": _parse_rows(args.segments),
@@ -206,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
         "chain": args.chain,
         "aircraft": args.aircraft or "ATTAS preset",
     }
-    write_sidecar(out, fd, extra={"columns": CSV_COLUMNS, "provenance": provenance(config=config, inputs=files)})
+    write_sidecar(out, fd, extra={"columns": columns, "provenance": provenance(config=config, inputs=files)})
     _report(out, side, fd, aircraft)
     return 0
 
@@ -296,4 +308,155 @@ def run_raw(args: argparse.Namespace) -> int:
     if dropped:
         notes.append(f"biases not removed (no such step in the chain): {', '.join(dropped)}")
     print("; ".join(notes))
+    return 0
+
+
+# --- twin-otter (SIDPAC .mat) and hfb320 (FVSysID .asc): records converted as they are -------------
+
+TWIN_OTTER_COLUMNS = "t alpha beta V p q r phi theta de qbar qstar ax ay az qdot CZ Cm".split()
+HFB320_COLUMNS = "t alpha V q theta de qbar thrust ax az qdot".split()
+
+
+def _register_twin_otter_hfb320(sources) -> None:
+    t = sources.add_parser(
+        "twin-otter", help="a SIDPAC .mat record (NASA Twin Otter, e.g. totter_lon_020213f1_018.mat)",
+        description="A SIDPAC .mat flight record (fdata + varlab; every column read is checked "
+        "against its label) -> the project CSV: " + " ".join(TWIN_OTTER_COLUMNS) + " (SI), with "
+        "CZ = g m az / (qbar S) and Cm = [Iyy qdot + Ixz (p^2 - r^2) + (Ixx - Izz) p r] / (qbar S "
+        "cbar) per sample, qbar and q* = q cbar / (2V) as stored; the sidecar holds the aircraft "
+        "(mass, inertia, S, span, cbar) and the regressors' trim values (regressor_origin: initial "
+        "values smoothed at 1 Hz, which 'aeroderiv eem' removes from the regressors, as SIDPAC does).",
+    )
+    t.add_argument("file", metavar="RECORD.mat", help="SIDPAC .mat record; a bare name is also "
+                   "looked up in --data-dir")
+    t.add_argument("--data-dir", metavar="DIR", help="directory of the record")
+    t.add_argument("-o", "--output", required=True, metavar="FLIGHT.csv",
+                   help="output CSV; the sidecar goes to the same name with .json")
+    t.add_argument("--force", action="store_true", help="overwrite existing output files")
+    t.set_defaults(func=run_twin_otter)
+
+    h = sources.add_parser(
+        "hfb320", help="the HFB-320 longitudinal record (hfb320_1_10.asc, 20 channels, SI)",
+        description="The HFB-320 record of the FVSysID flight-data supplement (20 channels, SI "
+        "already, dt 0.1 s) -> the project CSV of its longitudinal channels: "
+        + " ".join(HFB320_COLUMNS) + " (flow at the CG; no coefficients: the record is the "
+        "output-error example, 'aeroderiv oem --model hfb320_longitudinal').",
+    )
+    h.add_argument("file", metavar="RECORD.asc", help="hfb320_1_10.asc; a bare name is also looked "
+                   "up in --data-dir / $AERODERIV_ATTAS_DIR")
+    h.add_argument("--data-dir", metavar="DIR",
+                   help="directory of the record (default $AERODERIV_ATTAS_DIR)")
+    h.add_argument("-o", "--output", required=True, metavar="FLIGHT.csv",
+                   help="output CSV; the sidecar goes to the same name with .json")
+    h.add_argument("--force", action="store_true", help="overwrite existing output files")
+    h.set_defaults(func=run_hfb320)
+
+
+def _record_path(f: str, data_dir: str | None, env: str | None = None) -> Path:
+    import os
+
+    base = data_dir or (os.environ.get(env) if env else None)
+    p = Path(f)
+    if not p.exists() and base is not None and (Path(base) / p).is_file():
+        p = Path(base) / p
+    if p.is_dir():
+        raise AeroderivError(f"{f}: is a directory (expected a record file)")
+    if not p.is_file():
+        raise AeroderivError(f"{f}: file not found" + ("" if base else " (no --data-dir given)"))
+    return p
+
+
+def _write_converted(args, src: Path, out: Path, fd, columns, config) -> Path:
+    from .._io import provenance
+    from ..flight import write_csv, write_sidecar
+    from ..flight._csv import check_angles
+
+    side = _check_output(out, args.force)
+    for p in (out, side):
+        if p.exists() and p.resolve() == src.resolve():
+            raise AeroderivError(f"{p}: the output would overwrite the input")
+    missing = [c for c in columns if c not in fd]
+    if missing:
+        raise AeroderivError(f"{src}: missing channel(s) {', '.join(missing)}")
+    check_angles(fd, str(src))
+    write_csv(out, fd, columns=columns)
+    write_sidecar(out, fd, extra={"columns": list(columns),
+                                  "provenance": provenance(config=config, inputs=[src])})
+    return side
+
+
+def run_twin_otter(args: argparse.Namespace) -> int:
+    from ..flight import read_sidpac
+
+    out = Path(args.output)
+    _check_output(out, args.force)  # before reading: a clash is reported first
+    src = _record_path(args.file, args.data_dir)
+    fd = read_sidpac(src)
+    side = _write_converted(args, src, out, fd, TWIN_OTTER_COLUMNS,
+                            {"source": "twin-otter", "layout": "SIDPAC fdata/varlab"})
+    ac = fd.meta["aircraft"]
+    print(f"wrote {out} ({fd.n_samples} samples, dt {fd.dt:g} s; CZ, Cm on S = {ac['S']:.6g} m^2, "
+          f"cbar = {ac['cbar']:.6g} m; mass {ac['mass']:.6g} kg) and {side} (aircraft, "
+          f"regressor_origin: trim values smoothed at 1 Hz)")
+    return 0
+
+
+def run_hfb320(args: argparse.Namespace) -> int:
+    from ..flight import FlightData, read_hfb320
+
+    out = Path(args.output)
+    _check_output(out, args.force)
+    src = _record_path(args.file, args.data_dir, "AERODERIV_ATTAS_DIR")
+    if src.suffix.lower() == ".csv":
+        raise AeroderivError(f"{args.file}: a CSV is not an HFB-320 record (hfb320_1_10.asc, 20 "
+                             "whitespace-separated channels)")
+    raw = read_hfb320(src)
+    ch = {("qdot" if k == "qdot_meas" else k): v for k, v in raw.channels.items()}
+    fd = FlightData(raw.t, ch, raw.segments, dict(raw.meta), name=raw.name)
+    side = _write_converted(args, src, out, fd, HFB320_COLUMNS, {"source": "hfb320"})
+    print(f"wrote {out} ({fd.n_samples} samples, dt {fd.dt:g} s; longitudinal channels "
+          f"{', '.join(HFB320_COLUMNS[1:])}, SI) and {side}")
+    return 0
+
+
+# --- unstable (FVSysID's simulated unstable aircraft, unStabAC_sim.asc) ---------------------------
+
+UNSTABLE_COLUMNS = ("t", "dplt", "w", "q", "de", "az")
+
+
+def _register_unstable(sources) -> None:
+    u = sources.add_parser(
+        "unstable", help="FVSysID's simulated unstable aircraft (unStabAC_sim.asc, 6 columns, SI)",
+        description="unStabAC_sim.asc (t s, pilot command DPlt rad, w m/s, q rad/s, de rad, "
+        "az m/s^2) -> a CSV with columns t,dplt,w,q,de,az (SI), for 'aeroderiv oem --model "
+        "unstable_short_period'.",
+    )
+    u.add_argument("file", metavar="RECORD.asc", help="unStabAC_sim.asc")
+    u.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="output CSV")
+    u.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    u.set_defaults(func=run_unstable)
+
+
+def run_unstable(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..oem import read_unstable
+
+    src, out = Path(args.file), Path(args.output)
+    if not src.is_file():
+        raise AeroderivError(f"{src}: " + ("is a directory" if src.is_dir() else "file not found"))
+    if out.suffix.lower() != ".csv":
+        raise AeroderivError(f"{out}: output must be a .csv file")
+    if out.exists() and not args.force:
+        raise AeroderivError(f"{out}: exists (use --force to overwrite)")
+    if out.resolve() == src.resolve():
+        raise AeroderivError(f"{out}: the output would overwrite the input")
+    ch = read_unstable(src)
+    table = np.column_stack([ch[c] for c in UNSTABLE_COLUMNS])
+    tmp = out.with_name(out.name + ".tmp")
+    np.savetxt(tmp, table, delimiter=",", header=",".join(UNSTABLE_COLUMNS), comments="",
+               fmt="%.10g")
+    tmp.replace(out)
+    print(f"wrote {out} ({table.shape[0]} samples, dt {float(np.median(np.diff(ch['t']))):g} s; "
+          f"columns {','.join(UNSTABLE_COLUMNS)})")
     return 0

@@ -12,14 +12,21 @@ Per output: R^2 = 1 - |v|^2 / |z - mean(z)|^2 and the residual time history; for
 their correlation matrix (collinearity shows as |r| near 1).
 
 Real flight-data residuals are coloured (autocorrelated); the white-noise bound is then too
-small. ``colored=True`` adds the correction of Morelli & Klein (*Aircraft System
-Identification: Theory and Practice*, ch. 5): Cov = (X^T X)^-1 [sum_i sum_j x_i R_vv(i - j)
-x_j^T] (X^T X)^-1, with R_vv(k) = (1/N) sum_i v_i v_(i+k) the residual autocorrelation within
-each manoeuvre segment (pairs never span two segments). ``max_lag=None`` sums all lags, as
-Morelli & Klein do; ``max_lag=L`` weights lag k by the Bartlett window 1 - k/(L+1) and drops
-lags beyond L (Newey & West), which keeps the matrix positive semi-definite. Both are biased
-low when a record holds few correlation times (the residuals' autocorrelation is estimated from
-the same short record); the all-lag sum is worst for the constant term.
+small. ``colored=...`` corrects it: Cov = (X^T X)^-1 [sum_i sum_j x_i W(i - j) R_vv(i - j)
+x_j^T] (X^T X)^-1, with R_vv(k) = (1/N) sum_i v_i v_(i+k) the biased residual autocorrelation
+within each manoeuvre segment (pairs never span two segments), by one of two named estimators
+(:mod:`aeroderiv_jax._colored`, shared with the output-error method):
+
+* ``colored="morelli"``: W = 1, every lag, no taper: the correction of Morelli & Klein
+  (*Aircraft System Identification: Theory and Practice*, ch. 5; SIDPAC's ``r_colores``);
+* ``colored="newey-west", max_lag=L``: lag k weighted by the Bartlett window 1 - k/(L+1), lags
+  beyond L dropped (Newey & West), which keeps the matrix positive semi-definite.
+
+``colored=True`` keeps its old meaning: "morelli", or "newey-west" when ``max_lag`` is given.
+Both are biased low when a record holds few correlation times (the residuals' autocorrelation is
+estimated from the same short record); the all-lag sum is worst for the constant term.
+``origin={regressor: value}`` subtracts those values from the regressors first (SIDPAC removes
+the smoothed trim values), which moves only the constant term and its bound.
 
 Identifiability on the flight at hand. A least-squares fit always returns numbers; whether the
 flight can determine them is another matter (an elevator-only flight says little about Cl_dr).

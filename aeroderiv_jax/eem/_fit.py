@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
 
+from .._colored import colored_middle_segments, resolve_colored
 from .._errors import AeroderivError
 from .._keys import derivative_key
 from ..flight import FlightData
@@ -40,6 +41,10 @@ class EemResult(NamedTuple):
     key -> ((criterion, message), ...), one per criterion met ("excitation", "rstd",
     "correlation"; keys absent when none); correlated_pairs:
     ((a, b, r), ...) with |r| > CORRELATION_MAX.
+
+    colored_method: "morelli", "newey-west" or None (white); max_lag: the Newey-West window;
+    origin: regressor -> the value subtracted before the fit (the constant is the coefficient
+    there).
     """
 
     outputs: tuple[str, ...]
@@ -62,6 +67,9 @@ class EemResult(NamedTuple):
     excitation: np.ndarray | None = None
     flags: Mapping | None = None
     correlated_pairs: tuple = ()
+    colored_method: str | None = None
+    max_lag: int | None = None
+    origin: Mapping | None = None
 
     @property
     def regressors(self) -> tuple[str, ...]:
@@ -82,50 +90,37 @@ class EemResult(NamedTuple):
         return self.outputs.index(coef), keys.index(k)
 
 
-def _segment_bounds(n: int, segments) -> list[tuple[int, int]]:
-    starts = sorted({0, *(int(s) for s in (segments or (0,)))})
-    return list(zip(starts, starts[1:] + [n]))
+def colored_covariance(X, residuals, xtx_inv, segments=None, max_lag=None, method=None):
+    """Parameter covariance for coloured residuals, per output (package docstring):
+    (X^T X)^-1 [sum_i sum_j x_i W(i - j) r(i - j) x_j^T] (X^T X)^-1 within each segment, r the
+    biased autocorrelation of that output's residuals (:mod:`aeroderiv_jax._colored`).
 
-
-def _autocorr_toeplitz_apply(v, X, max_lag):
-    """(T X) for one segment, T_ij = w(|i - j|) R(|i - j|) (w: Bartlett window of max_lag, or 1), R the biased
-    autocorrelation of each column of v. v: (N, m), X: (N, p) -> (m, N, p). FFT convolution."""
-    N = v.shape[0]
-    L = 1 << int(2 * N - 1).bit_length()
-    V = jnp.fft.rfft(v, n=L, axis=0)
-    R = jnp.fft.irfft(V * jnp.conj(V), n=L, axis=0)[:N] / N  # (N, m): lags 0..N-1
-    if max_lag is not None:  # Newey-West: Bartlett weights 1 - k / (L + 1), zero beyond L
-        R = R * jnp.clip(1.0 - jnp.arange(N) / (max_lag + 1.0), 0.0, None)[:, None]
-    # symmetric kernel k[-(N-1)..N-1] laid out circularly for a length-L circular convolution
-    ker = jnp.zeros((L, R.shape[1]), R.dtype).at[:N].set(R).at[L - N + 1 :].set(R[1:][::-1])
-    K = jnp.fft.rfft(ker, axis=0)  # (L/2+1, m)
-    Xf = jnp.fft.rfft(X, n=L, axis=0)  # (L/2+1, p)
-    TX = jnp.fft.irfft(K.T[:, :, None] * Xf[None, :, :], n=L, axis=1)[:, :N, :]
-    return TX
-
-
-def colored_covariance(X, residuals, xtx_inv, segments=None, max_lag=None):
-    """Parameter covariance for coloured residuals (Morelli & Klein), per output.
-
-    X: (N, n_p); residuals: (N, m); xtx_inv: (n_p, n_p). Returns (m, n_p, n_p).
+    X: (N, n_p); residuals: (N, m); xtx_inv: (n_p, n_p). ``method``: "morelli" (every lag, no
+    window) or "newey-west" (Bartlett window up to ``max_lag``); None: "morelli" without
+    ``max_lag``, "newey-west" with it. Returns (m, n_p, n_p).
     """
+    method, max_lag = resolve_colored(True if method is None else method, max_lag)
     X = jnp.asarray(X)
     v = jnp.asarray(residuals)
-    middle = jnp.zeros((v.shape[1], X.shape[1], X.shape[1]), X.dtype)
-    for a, b in _segment_bounds(X.shape[0], segments):
-        TX = _autocorr_toeplitz_apply(v[a:b], X[a:b], max_lag)
-        middle = middle + jnp.einsum("np,mnq->mpq", X[a:b], TX)
+    segs = tuple(int(s) for s in (segments or ()))
+    middle = jax.vmap(
+        lambda vo: colored_middle_segments(vo, X, segs, method=method, max_lag=max_lag),
+        in_axes=1,
+    )(v)
     cov = xtx_inv[None] @ middle @ xtx_inv[None]
     return 0.5 * (cov + jnp.swapaxes(cov, 1, 2))
 
 
-def eem_fit(X, Z, *, intercept: bool = True, colored: bool = False, segments=None, max_lag=None):
+def eem_fit(X, Z, *, intercept: bool = True, colored: bool | str = False, segments=None, max_lag=None):
     """Least squares of every column of Z on X (one QR solve); pure function of arrays.
 
     X: (N, n_r) regressors; Z: (N, m) outputs. With ``intercept`` a column of ones is put
-    first. Returns a dict: theta (m, n_p), cov_white (m, n_p, n_p), cov_colored (or None),
-    sigma2 (m,), r2 (m,), residuals (N, m), fitted (N, m), correlation (n_r, n_r).
+    first. ``colored``: False, "morelli", "newey-west" (with ``max_lag``) or True (see
+    :func:`aeroderiv_jax._colored.resolve_colored`). Returns a dict: theta (m, n_p), cov_white
+    (m, n_p, n_p), cov_colored (or None), sigma2 (m,), r2 (m,), residuals (N, m), fitted (N, m),
+    correlation (n_r, n_r).
     """
+    method, max_lag = resolve_colored(colored, max_lag)
     X = jnp.asarray(X)
     Z = jnp.asarray(Z)
     N = X.shape[0]
@@ -149,7 +144,7 @@ def eem_fit(X, Z, *, intercept: bool = True, colored: bool = False, segments=Non
     out = {
         "theta": theta,
         "cov_white": cov_white,
-        "cov_colored": colored_covariance(A, res, xtx_inv, segments, max_lag) if colored else None,
+        "cov_colored": None if method is None else colored_covariance(A, res, xtx_inv, segments, max_lag, method),
         "sigma2": sigma2,
         "r2": r2,
         "residuals": res,
@@ -189,11 +184,12 @@ def eem(
     outputs: Sequence[str] = LATERAL_OUTPUTS,
     regressors: Sequence[str] = LATERAL_REGRESSORS,
     *,
-    colored: bool = False,
+    colored: bool | str = False,
     max_lag: int | None = None,
     segments: Sequence[int] | None = None,
     intercept: bool = True,
     excitation_reference: Mapping[str, float] | None = EXCITATION_REFERENCE,
+    origin: Mapping[str, float] | None = None,
 ) -> EemResult:
     """Equation-error estimates of ``outputs`` on (1, ``regressors``) (Eqs. 1-3; module docstring).
 
@@ -204,7 +200,17 @@ def eem(
 
     ``excitation_reference``: channel -> reference standard deviation for the excitation flag
     (default :data:`EXCITATION_REFERENCE`, the paper's ATTAS records; None: no excitation check).
+
+    ``colored``: False (white bounds), "morelli" (every lag of the biased residual
+    autocorrelation, no window; Morelli & Klein, SIDPAC's ``r_colores``), "newey-west" (Bartlett
+    window up to ``max_lag`` samples), or True ("morelli", or "newey-west" when ``max_lag`` is
+    given: the meaning it always had). See :mod:`aeroderiv_jax._colored`.
+
+    ``origin``: regressor -> value subtracted from it before the fit (e.g. its trim value), so
+    that the constant term is the coefficient at that point; the slopes and their bounds do not
+    change. Names must be among ``regressors``.
     """
+    method, max_lag = resolve_colored(colored, max_lag)
     outputs, regressors = tuple(outputs), tuple(regressors)
     if not outputs:
         raise AeroderivError("eem: no outputs given")
@@ -258,15 +264,21 @@ def eem(
                 f"{label}: regressors {regressors[i]!r} and {regressors[j]!r} are collinear "
                 f"(correlation {cr[i, j]:.12f}); drop one"
             )
-    if max_lag is not None and (int(max_lag) != max_lag or max_lag < 0):
-        raise AeroderivError(f"eem: max_lag must be a non-negative integer, got {max_lag!r}")
+    origin = dict(origin or {})
+    unknown = [c for c in origin if c not in regressors]
+    if unknown:
+        raise AeroderivError(f"eem: origin for {', '.join(map(repr, unknown))}, not among the regressors")
+    for j, c in enumerate(regressors):
+        if c in origin:
+            x0 = float(origin[c])
+            if not np.isfinite(x0):
+                raise AeroderivError(f"eem: origin of {c!r} is not finite")
+            X[:, j] = X[:, j] - x0
     segs = tuple(sorted({0, *(int(s) for s in (segs or (0,)))}))
     if segs[-1] >= N:
         raise AeroderivError(f"{label}: segment start {segs[-1]} beyond the {N} samples")
-    fit = _eem_fit_jit(
-        X, Z, intercept=intercept, colored=colored, segments=segs,
-        max_lag=None if max_lag is None else int(max_lag),
-    )
+    colored = method is not None
+    fit = _eem_fit_jit(X, Z, intercept=intercept, colored=method or False, segments=segs, max_lag=max_lag)
     se_w = jnp.sqrt(jnp.diagonal(fit["cov_white"], axis1=1, axis2=2))
     se_c = jnp.sqrt(jnp.diagonal(fit["cov_colored"], axis1=1, axis2=2)) if colored else None
     se = se_c if colored else se_w
@@ -297,11 +309,14 @@ def eem(
         excitation=ratio,
         flags=MappingProxyType(flags),
         correlated_pairs=pairs,
+        colored_method=method,
+        max_lag=max_lag,
+        origin=MappingProxyType({c: float(origin[c]) for c in regressors if c in origin}),
     )
 
 
 
-def eem_longitudinal(flight: FlightData, *, colored: bool = False) -> list[EemResult]:
+def eem_longitudinal(flight: FlightData, *, colored: bool | str = False) -> list[EemResult]:
     """The longitudinal sanity check: CD, CL on (1, alpha) and Cm on (1, alpha, q*, de)."""
     return [eem(flight, outs, regs, colored=colored) for outs, regs in LONGITUDINAL_MODELS]
 

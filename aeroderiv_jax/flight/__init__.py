@@ -1,4 +1,5 @@
-"""Flight data: the FlightData record, readers and writers, filters, coefficients from sensors."""
+"""Flight data: the FlightData record, readers and writers (ATTAS, HFB-320, SIDPAC .mat), filters,
+coefficients from sensors."""
 
 from ._coefficients import accel_to_cg as accel_to_cg
 from ._coefficients import coefficients_from_raw as coefficients_from_raw
@@ -27,6 +28,9 @@ from ._readers import attas_dir as attas_dir
 from ._readers import read_attas as read_attas
 from ._readers import read_hfb320 as read_hfb320
 from ._readers import read_matrix as read_matrix
+from ._sidpac import SIDPAC_CHANNELS as SIDPAC_CHANNELS
+from ._sidpac import read_sidpac as read_sidpac
+from ._sidpac import smoothed_first_value as smoothed_first_value
 from ._record import RAW_CHANNELS as RAW_CHANNELS
 from ._record import VOCABULARY as VOCABULARY
 from ._record import FlightData as FlightData

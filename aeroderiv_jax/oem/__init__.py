@@ -9,7 +9,12 @@ FVSysID's test cases: :func:`lateral` / :func:`tc01_data`, :func:`lateral_pr` /
 :func:`tc03_data`, :func:`short_period` / :func:`tc11_data`, :func:`hfb320_longitudinal` /
 :func:`tc04_data`; the lateral-directional equations with Table 2's nondimensional
 derivatives for any aircraft, :func:`lateral_6dof` / :func:`lateral_6dof_data` (CG channels of a
-FlightData).
+FlightData); Kirchhoff's stall model (TC27), :func:`stall_kirchhoff` (algebraic: no states) and
+:func:`stall_kirchhoff_lag` / :func:`stall_data`, :func:`likelihood_ratio`; FVSysID's unstable aircraft (TC06-10), :func:`unstable_short_period` /
+:func:`unstable_data`, with the transformations for unstable systems (:func:`decoupled`,
+:func:`stabilized`, :func:`eigen_shifted`, :func:`measured_states_as_inputs`). Every result
+carries a fit quality and the identified model's eigenvalues (:mod:`._quality`,
+``OemResult.verdict``, ``OemResult.success``).
 """
 
 from ._cases import HFB320_X0 as HFB320_X0
@@ -31,10 +36,31 @@ from ._models import lateral as lateral
 from ._models import lateral_pr as lateral_pr
 from ._models import short_period as short_period
 from ._simulate import simulate_segment as simulate_segment
+from ._stall import likelihood_ratio as likelihood_ratio
+from ._stall import stall_data as stall_data
+from ._stall import stall_data_from_record as stall_data_from_record
+from ._stall import stall_kirchhoff as stall_kirchhoff
+from ._stall import stall_kirchhoff_lag as stall_kirchhoff_lag
+from ._transforms import decoupled as decoupled
+from ._transforms import eigen_shift_data as eigen_shift_data
+from ._transforms import eigen_shifted as eigen_shifted
+from ._transforms import measured_states_as_inputs as measured_states_as_inputs
+from ._transforms import stabilized as stabilized
+from ._transforms import with_measured_states as with_measured_states
+from ._unstable import UNSTABLE_METHODS as UNSTABLE_METHODS
+from ._unstable import UNSTABLE_TRUTH as UNSTABLE_TRUTH
+from ._unstable import read_unstable as read_unstable
+from ._unstable import unstable_data as unstable_data
+from ._unstable import unstable_short_period as unstable_short_period
 
 __all__ = [
     "OemModel", "OemData", "OemResult", "oem", "oem_data", "output_sensitivities", "simulate_outputs",
     "simulate_segment", "lateral", "lateral_pr", "short_period", "hfb320_longitudinal",
     "tc01_data", "tc03_data", "tc04_data", "tc11_data", "HFB320_X0",
     "lateral_6dof", "lateral_6dof_data",
+    "decoupled", "eigen_shift_data", "eigen_shifted", "measured_states_as_inputs", "stabilized",
+    "with_measured_states",
+    "stall_kirchhoff", "stall_kirchhoff_lag", "stall_data", "stall_data_from_record",
+    "likelihood_ratio",
+    "unstable_short_period", "unstable_data", "read_unstable", "UNSTABLE_METHODS", "UNSTABLE_TRUTH",
 ]

@@ -14,17 +14,17 @@ taper,
 
     Cov = F^-1 [ sum_i sum_j S_i^T R^-1 R_vv(i - j) R^-1 S_j ] F^-1,
 
-summed within each segment (pairs never span two). The double sum is evaluated through the
-FFT: with T_k = R^-1 S_k and zero padding to L >= 2N, the middle matrix is
-(1/(L N)) sum_f g(f)^H g(f), g(f)_q = sum_b V_b(f) T_bq(f): pairs with i - j = l - k
-are those with i + k = j + l, so the sum is the squared norm of the convolution of T and v.
+summed within each segment (pairs never span two). The middle matrix is computed by the
+estimator the EEM shares (:func:`aeroderiv_jax._colored.colored_middle_segments`, "morelli" as
+above or "newey-west" with a Bartlett window); :func:`colored_middle_direct` writes the double
+sum out, for tests.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["information", "bounds", "correlation", "high_correlations", "colored_middle"]
+__all__ = ["information", "bounds", "correlation", "high_correlations"]
 
 
 def information(S: np.ndarray, Rinv: np.ndarray) -> np.ndarray:
@@ -53,23 +53,6 @@ def high_correlations(C: np.ndarray, names, threshold: float = 0.9) -> tuple:
     out = [(names[i], names[j], float(C[i, j]))
            for i in range(len(names)) for j in range(i) if abs(C[i, j]) > threshold]
     return tuple(sorted(out, key=lambda t: -abs(t[2])))
-
-
-def colored_middle(v: np.ndarray, S: np.ndarray, Rinv: np.ndarray) -> np.ndarray:
-    """sum_i sum_j S_i^T R^-1 R_vv(i - j) R^-1 S_j for one segment (v (N, ny), S (N, ny, n_p))."""
-    N = v.shape[0]
-    L = 1 << int(np.ceil(np.log2(2 * N)))
-    T = np.einsum("ij,kjp->kip", Rinv, S)
-    V = np.fft.rfft(v, n=L, axis=0)                      # (F, ny)
-    Tf = np.fft.rfft(T, n=L, axis=0)                     # (F, ny, n_p)
-    g = np.einsum("fb,fbq->fq", V, Tf)                    # (F, n_p)
-    # full-spectrum sum from the half spectrum: interior bins count twice
-    w = np.full(g.shape[0], 2.0)
-    w[0] = 1.0
-    if L % 2 == 0:
-        w[-1] = 1.0
-    M = np.einsum("f,fp,fq->pq", w, np.conj(g), g).real / (L * N)
-    return 0.5 * (M + M.T)
 
 
 def colored_middle_direct(v: np.ndarray, S: np.ndarray, Rinv: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ ends MAX_STEPS. Never a NaN result called converged.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -27,10 +28,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._colored import colored_middle_segments, resolve_colored
 from .._compile import CompileCache
 from .._errors import AeroderivError
 from ..train import Status, status_message
-from . import _crb
+from . import _crb, _quality
 from ._model import OemData, OemModel, check_data
 from ._simulate import Layout, outputs_and_sensitivities, simulate
 
@@ -45,7 +47,8 @@ class OemResult:
 
     estimates: name -> value of every model parameter (fixed ones at their values) and of the
     estimated initial states. crb: name -> Cramer-Rao bound (free quantities), rstd: name ->
-    100 CRB / |estimate| (%); crb_colored: the coloured-residual bounds (None unless asked).
+    100 CRB / |estimate| (%); crb_colored: the coloured-residual bounds (None unless asked), by
+    the estimator ``colored_method`` ("morelli" or "newey-west" with ``max_lag``).
     names: the free quantities in the order of ``correlation`` and ``information``.
     high_correlations: ((a, b, r), ...) with |r| > 0.9. residuals, y: per segment (N_i, ny).
     R, det_R: the noise covariance at the estimates. cost_history: det R at the start and after
@@ -72,6 +75,41 @@ class OemResult:
     crb_colored: dict | None
     compile_seconds: float
     seconds_per_iteration: float
+    fit_ratios: dict = dataclasses.field(default_factory=dict)
+    fit_quality: str = "unknown"
+    eigenvalues: tuple = ()
+    stable: bool | None = None
+    colored_method: str | None = None
+    max_lag: int | None = None
+
+    @property
+    def success(self) -> bool:
+        """Converged by det R's rule and not a poor fit (:mod:`._quality`)."""
+        return int(self.status) == int(Status.CONVERGED) and self.fit_quality != "poor"
+
+    @property
+    def verdict(self) -> str:
+        """One line for a report: the stopping status, the fit, the identified model's stability."""
+        words = [self.status.name.lower()]
+        if self.fit_ratios:
+            worst = max(self.fit_ratios, key=lambda k: self.fit_ratios[k])
+            med = float(np.median(list(self.fit_ratios.values())))
+            words.append(f"fit {self.fit_quality} (residual variance {med:.3g} x the noise level "
+                         f"of the data, median over outputs; worst {worst} {self.fit_ratios[worst]:.3g} x)")
+        if self.eigenvalues:
+            ev = ", ".join(_fmt_eig(e) for e in self.eigenvalues)
+            words.append(f"identified model {'stable' if self.stable else 'UNSTABLE'} "
+                         f"(eigenvalues {ev})")
+        if not self.success:
+            words.append("NOT a success" + (": the iteration converged, the model does not fit"
+                                            if self.fit_quality == "poor" and
+                                            int(self.status) == int(Status.CONVERGED) else ""))
+        return "; ".join(words)
+
+
+def _fmt_eig(e) -> str:
+    e = complex(e)
+    return f"{e.real:.5g}" if abs(e.imag) < 1e-12 else f"{e.real:.5g}{e.imag:+.5g}j"
 
 
 def _kernels(layout: Layout, data: OemData, diagonal_R: bool, inputs: str):
@@ -101,8 +139,8 @@ def _kernels(layout: Layout, data: OemData, diagonal_R: bool, inputs: str):
 
 def _compiled(layout: Layout, data: OemData, diagonal_R: bool, inputs: str, args):
     shapes = tuple((z.shape, u.shape) for z, u in zip(data.z, data.u))
-    key = ("oem", layout.model.state, layout.model.output, layout.names, layout.fixed,
-           shapes, data.dt, diagonal_R, inputs, str(args[0].dtype))
+    key = ("oem", layout.model.state, layout.model.output, layout.model.correct, layout.names,
+           layout.fixed, shapes, data.dt, diagonal_R, inputs, str(args[0].dtype))
 
     def build():
         cost, step = _kernels(layout, data, diagonal_R, inputs)
@@ -154,8 +192,8 @@ def simulate_outputs(model: OemModel, data: OemData, values: dict | None = None,
     model, layout, p, rest = _prepare(model, data, values)
     fixed_vals, x0s, us, _ = rest
     shapes = tuple(u.shape for u in data.u)
-    key = ("oem-sim", model.state, model.output, layout.names, layout.fixed, shapes, data.dt,
-           inputs)
+    key = ("oem-sim", model.state, model.output, model.correct, layout.names, layout.fixed,
+           shapes, data.dt, inputs)
     fn, _ = _CACHE.get(key, lambda: jax.jit(
         lambda q, f, x, u: simulate(layout, q, f, x, u, data.dt, inputs)))
     return np.asarray(fn(p, fixed_vals, x0s, us))
@@ -171,16 +209,20 @@ def oem(
     max_halvings: int = 10,
     diagonal_R: bool = True,
     inputs: str = "linear",
-    colored: bool = False,
+    colored: bool | str = False,
+    max_lag: int | None = None,
 ) -> OemResult:
     """Fit ``model`` to ``data`` by the output-error method (see the module docstring).
 
     start: values replacing some of the model's start values. colored: also compute the
-    coloured-residual bounds (Morelli & Klein's correction, :mod:`._crb`). inputs: the input
+    coloured-residual bounds, by the estimator named ("morelli": every lag, no window, Morelli &
+    Klein's correction; "newey-west": Bartlett window to ``max_lag`` samples; True: "morelli",
+    or "newey-west" with ``max_lag``), the one the EEM uses (:mod:`aeroderiv_jax._colored`). inputs: the input
     over an integration step, "hold" (u_k) or "linear" (u_k to u_{k+1}; :mod:`._simulate`).
     """
     if inputs not in ("hold", "linear"):
         raise AeroderivError(f"oem: inputs={inputs!r}: expected 'hold' or 'linear'")
+    colored = resolve_colored(colored, max_lag)
     if int(max_iter) < 0 or not float(tol) > 0 or int(max_halvings) < 0:
         raise AeroderivError(f"oem: max_iter={max_iter}, tol={tol}, max_halvings={max_halvings}: "
                              "expected max_iter >= 0, tol > 0, max_halvings >= 0")
@@ -241,13 +283,17 @@ def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, co
     v = z - y
     cuts = np.cumsum([a.shape[0] for a in data.z])[:-1]
     crb_col = None
-    if colored and np.all(np.isfinite(cov)):
+    method, max_lag = colored
+    if method is not None and np.all(np.isfinite(cov)):
         Rinv = np.linalg.inv(R)
-        M = sum(_crb.colored_middle(vs, Ss, Rinv)
-                for vs, Ss in zip(np.split(v, cuts), np.split(S, cuts)))
+        M = colored_middle_segments(v, S, cuts.tolist(), Rinv, method=method, max_lag=max_lag, xp=np)
         crb_col = dict(zip(names, _crb.bounds(cov @ M @ cov).tolist()))
     with np.errstate(divide="ignore", invalid="ignore"):
         rstd = 100.0 * crb / np.abs(p)
+    ratios = _quality.fit_ratios(np.split(v, cuts), data.z)
+    phys = model.base or model
+    ev = _quality.eigenvalues(phys, est, _x0_of(layout, p, data), data.u[0][0])
+    stable = bool(np.all(ev.real < 0)) if ev.size and np.all(np.isfinite(ev)) else None
     return OemResult(
         model=model.name, names=names, estimates=est, crb=dict(zip(names, crb.tolist())),
         rstd=dict(zip(names, rstd.tolist())), correlation=C,
@@ -255,8 +301,20 @@ def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, co
         residuals=tuple(np.split(v, cuts)), y=tuple(np.split(y, cuts)), R=R,
         det_R=float(np.linalg.det(R)), iterations=it, cost_history=tuple(history),
         status=status, message=_message(status, tol), crb_colored=crb_col,
+        colored_method=method, max_lag=max_lag,
         compile_seconds=compile_s, seconds_per_iteration=spi,
+        fit_ratios=dict(zip(model.outputs, ratios.tolist())),
+        fit_quality=_quality.fit_quality(ratios),
+        eigenvalues=tuple(complex(e) for e in ev), stable=stable,
     )
+
+
+def _x0_of(layout, p, data):
+    """The first segment's initial state (estimated or given)."""
+    if layout.estimate_x0:
+        nf = len(layout.free)
+        return np.asarray(p[nf:nf + len(layout.model.states)])
+    return np.asarray(data.x0[0])
 
 
 def _message(status, tol: float) -> str:

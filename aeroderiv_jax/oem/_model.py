@@ -55,7 +55,11 @@ class OemModel:
     initial state is obtained - ``"data"`` (the values in :attr:`OemData.x0`, fixed: given
     numbers or the segment's first measured sample, as the data builder chose) or
     ``"estimate"`` (one free parameter ``x0_<state>_<segment>`` per state and segment, started
-    from :attr:`OemData.x0`).
+    from :attr:`OemData.x0`). correct: None, or ``correct(x, u, theta) -> x``, applied to the
+    state at each sample after its output and before the integration step (u: that sample's
+    inputs); the artificial stabilisation of :func:`~aeroderiv_jax.oem.stabilized` uses it.
+    base: the physical model this one transforms (decoupled, stabilised, eigenvalue-shifted:
+    :mod:`._transforms`), whose stability a result reports; None for a model of its own.
     """
 
     name: str
@@ -68,6 +72,8 @@ class OemModel:
     fixed: frozenset = frozenset()
     x0: str = "data"
     doc: str = field(default="", repr=False)
+    correct: Callable | None = field(default=None, repr=False)
+    base: "OemModel | None" = field(default=None, repr=False)
 
     def __post_init__(self):
         for attr in ("states", "inputs", "outputs"):

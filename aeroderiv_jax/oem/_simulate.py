@@ -9,6 +9,10 @@ FVSysID's published ``ruku4`` does (and only this reproduces its TC01/TC04 resul
 quoted digits; holding u_k fits better, det R 25% lower on TC01, with derivatives
 up to 9% away: Cm_q of TC04).
 ``inputs="hold"`` keeps u_k over the whole step. The last sample of a segment needs no step.
+A model with a ``correct`` hook (artificial stabilisation, :func:`~aeroderiv_jax.oem.stabilized`)
+has its state replaced by ``correct(x_k, u_k)`` after y_k and before the step (FVSysID's TC09:
+only this order reproduces its estimates). A model without states (``states=()``) is algebraic:
+y_k = g(x0 = (), u_k), no integration.
 x_0 is the segment's initial state. Segments are
 simulated one after another (each from its own x_0) in one traced program.
 
@@ -47,18 +51,21 @@ def simulate_segment(
     x0 = jnp.asarray(x0, dtype=u.dtype)
     if inputs not in ("hold", "linear"):
         raise ValueError(f"inputs={inputs!r}: expected 'hold' or 'linear'")
+    if x0.shape[0] == 0:  # algebraic model: every sample at once, no recursion
+        return jax.vmap(lambda uk: jnp.asarray(model.output(x0, uk, theta),
+                                               dtype=u.dtype).reshape(-1))(u)
     u_next = jnp.concatenate([u[1:], u[-1:]], axis=0)
 
     def step(x, uu):
         uk, un = uu
         y = jnp.asarray(model.output(x, uk, theta), dtype=u.dtype).reshape(-1)
-        if x.shape[0] == 0:
-            return x, y
 
         def f(s, xx):
             us = uk if inputs == "hold" else uk + s * (un - uk)
             return jnp.asarray(model.state(xx, us, theta)).reshape(-1)
 
+        if model.correct is not None:  # after the output: y_k sees the uncorrected state
+            x = jnp.asarray(model.correct(x, uk, theta), dtype=u.dtype).reshape(-1)
         return rk4_step(f, x, dt), y
 
     _, ys = jax.lax.scan(step, x0, (u, u_next))
