@@ -93,7 +93,8 @@ def run(args) -> int:
 
     prov = provenance(config=config.to_dict() | {"seeds": args.seeds, "seed": args.seed},
                       inputs=[args.flight], seeds=list(range(args.seeds)))
-    records = study_results(res, source=args.flight, provenance=prov, higher_order=args.higher_order)
+    records = study_results(res, source=args.flight, provenance=prov, higher_order=args.higher_order,
+                            t=flight.t)
     if args.higher_order and "higher_order.json" not in records:
         print("--higher-order: no seed is ok; skipped")
     elif args.higher_order:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from ..report import stacked_axes
+from ..report import legend_above, stacked_axes
 from ._envelope import Envelope, Surface
 from ._terms import TermStats
 
@@ -22,7 +22,7 @@ def fig_surface(surface: Surface, X: Float[ArrayLike, "samples inputs"] | None =
     axs = fig.subplots(1, 2)
     for ax, field, what in ((axs[0], surface.mean, "mean over seeds"), (axs[1], surface.std, "std over seeds")):
         cs = ax.contourf(surface.a, surface.b, field, levels=15, cmap="viridis")
-        fig.colorbar(cs, ax=ax)
+        fig.colorbar(cs, ax=ax, label=f"{surface.label} ({what.split()[0]})")
         if X is not None:  # where the flight was: outside it the network extrapolates
             Xa = np.asarray(X)
             ax.plot(Xa[:, surface.index[0]], Xa[:, surface.index[1]], ".", color="w", ms=1.5, alpha=0.5)
@@ -48,7 +48,7 @@ def fig_envelope(env: Envelope, keys_and_index, *, title=None):
         ax.plot(env.centres, env.mean[:, j, i], "o-", color="C0", ms=3, label="mean over seeds")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axs[0].legend(fontsize=7, loc="best")
+    legend_above(fig)
     axs[-1].set_xlabel(env.name + " (bin median)")
     axs[0].set_title(title or f"First-order derivatives over {env.name}", fontsize=9)
     return fig
@@ -62,17 +62,34 @@ def fig_terms(ts: TermStats, *, top: int = 12, truth: dict | None = None, title=
     rows = sorted(range(len(ts.keys)), key=lambda t: -np.nan_to_num(ts.contribution_pct[t], nan=-1.0))[:top]
     fig = Figure(figsize=(8.0, 0.35 * len(rows) + 1.2), layout="constrained")
     ax = fig.subplots()
+    seen = set()
+
+    def once(name):  # each kind of marker in the legend once
+        if name in seen:
+            return None
+        seen.add(name)
+        return name
+
     for y, t in enumerate(rows[::-1]):
         scale = max(abs(float(ts.mean[t])), 1e-300)
-        ax.plot(ts.seed_values[:, t] / scale, np.full(ts.seed_values.shape[0], y), ".", color="0.5", ms=4)
-        ax.plot([ts.mean[t] / scale], [y], "o", ms=7, color="C0",
-                mfc="C0" if ts.consistent[t] else "white")
+        ax.plot(ts.seed_values[:, t] / scale, np.full(ts.seed_values.shape[0], y), ".", color="0.5", ms=4,
+                label=once("each seed"))
+        cons = bool(ts.consistent[t])
+        ax.plot([ts.mean[t] / scale], [y], "o", ms=7, color="C0", mfc="C0" if cons else "white",
+                label=once("mean over seeds, consistent" if cons else "mean over seeds, not consistent"))
         if truth and ts.keys[t] in truth:
-            ax.plot([truth[ts.keys[t]] / scale], [y], "x", color="C3", ms=8)
-    ax.set_yticks(range(len(rows)), [f"{ts.keys[t]}  ({ts.contribution_pct[t]:.0f}%)" for t in rows[::-1]])
+            ax.plot([truth[ts.keys[t]] / scale], [y], "x", color="C3", ms=8, label=once("truth"))
+    ax.set_yticks(range(len(rows)), [f"{ts.keys[t]}  ({_pct(ts.contribution_pct[t])})" for t in rows[::-1]])
     ax.axvline(1.0, color="0.7", lw=0.8)
     ax.axvline(0.0, color="0.7", lw=0.8)
-    ax.set_xlabel("value / |mean over seeds|  (dots: seeds; filled: consistent; x: truth)")
+    legend_above(fig)
+    ax.set_xlabel("value / |mean over seeds|  (in brackets: contribution to the coefficient's variation)")
     ax.grid(alpha=0.3)
     ax.set_title(title or f"Order-{ts.order} terms by contribution to the coefficient's variation", fontsize=9)
     return fig
+
+
+def _pct(x) -> str:
+    """A contribution in percent with two significant digits (a small one is not "0%")."""
+    x = float(x)
+    return "n/a" if not np.isfinite(x) else f"{x:.2g}%"

@@ -3,6 +3,8 @@ package's figures share (each feature keeps its own figures: ``reproduce``, ``ex
 
 from ._tables import results_markdown as results_markdown
 from ._tables import table2_markdown as table2_markdown
+from ._figures import break_at as break_at
+from ._figures import legend_above as legend_above
 from ._figures import stacked_axes as stacked_axes
 from ._fit_files import fit_provenance as fit_provenance
 from ._fit_files import fit_results as fit_results

@@ -76,7 +76,7 @@ def _higher_order(res, prov: dict) -> dict:
 
 
 def study_results(res, *, source: str | None = None, provenance: dict | None = None,
-                  higher_order: bool = False) -> dict[str, Any]:
+                  higher_order: bool = False, t=None) -> dict[str, Any]:
     """The records of a study's result files, keyed by file name.
 
     ``res``: a :class:`~aeroderiv_jax.study.StudyResult`; ``source``: the flight file (recorded
@@ -85,7 +85,8 @@ def study_results(res, *, source: str | None = None, provenance: dict | None = N
     when a seed is ok, ``seed_spread.png`` and ``seed_bands.png``; with ``higher_order`` (and a
     seed ok) also ``higher_order.json`` (the second-order terms ranked by size and consistency
     over seeds; ``rank_one_hessians`` true for a network with one neuron in its first hidden
-    layer) and ``higher_order_terms.png``.
+    layer) and ``higher_order_terms.png``. ``t``: the flight's time (s), the x axis of
+    seed_bands.png (default: the sample number).
     """
     from ..study import fig_seed_bands, fig_seed_spread, fig_study_costs, study_json
 
@@ -101,7 +102,7 @@ def study_results(res, *, source: str | None = None, provenance: dict | None = N
         cfg = res.config
         pairs = [(o, i) for o in cfg.outputs for i in cfg.inputs]  # every derivative, one panel each
         records["seed_spread.png"] = fig_seed_spread(res)
-        records["seed_bands.png"] = fig_seed_bands(res, pairs=pairs)
+        records["seed_bands.png"] = fig_seed_bands(res, t, pairs=pairs)
         if higher_order:
             from ..explore import fig_terms
 
@@ -122,9 +123,10 @@ def _write(path: Path, record) -> Path:
 
 def write_study_results(res, out_dir: str | os.PathLike, *, source: str | None = None,
                         provenance: dict | None = None, higher_order: bool = False,
-                        records: dict | None = None) -> list[Path]:
+                        records: dict | None = None, t=None) -> list[Path]:
     """Write the records of :func:`study_results` (computed here unless ``records`` is given)
-    and the trained multi-seed model, model.npz, into ``out_dir``, each file atomically.
+    and the trained multi-seed model, model.npz, into ``out_dir``, each file atomically
+    (``t``: the flight's time in s, the x axis of seed_bands.png).
 
     Returns the paths: study.json, study.md, costs.png, model.npz, then those present of
     seed_spread.png, seed_bands.png, higher_order.json, higher_order_terms.png.
@@ -132,7 +134,7 @@ def write_study_results(res, out_dir: str | os.PathLike, *, source: str | None =
     from .._store import save_model
 
     if records is None:
-        records = study_results(res, source=source, provenance=provenance, higher_order=higher_order)
+        records = study_results(res, source=source, provenance=provenance, higher_order=higher_order, t=t)
     out = Path(out_dir)
     prov = records["study.json"]["provenance"]
     order = ["study.json", "study.md", "costs.png", "model.npz"]

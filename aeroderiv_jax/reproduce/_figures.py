@@ -14,7 +14,7 @@ from jaxtyping import ArrayLike, Float
 from matplotlib.figure import Figure
 
 from .._keys import derivative_key
-from ..report import stacked_axes
+from ..report import legend_above, stacked_axes
 from ._config import TABLE1_CHECKPOINTS, Reproduction
 
 __all__ = [
@@ -37,10 +37,14 @@ def fig_measured_vs_predicted(t: Float[ArrayLike, " samples"], Y: Float[ArrayLik
         ax.plot(t, Yhat[:, i], color="C3", lw=1.0, ls="--", label="network")
         ax.set_ylabel(n)
         ax.grid(alpha=0.3)
-    axs[0].legend(loc="upper right", ncol=2, fontsize=8)
+    legend_above(fig)
     axs[0].set_title(title)
     axs[-1].set_xlabel("sample time (s, records joined)")
     return fig
+
+
+#: Seeds drawn with a legend entry each up to this many; beyond it a colour bar numbers them.
+_SEED_LEGEND_MAX = 10
 
 
 def fig_derivative_history(iters: Float[ArrayLike, " snapshots"],
@@ -49,20 +53,32 @@ def fig_derivative_history(iters: Float[ArrayLike, " snapshots"],
                            mark=None) -> Figure:
     """Figs. 4-5: a derivative statistic (RMS or AVG over samples) at each kept iterate.
 
-    ``values`` is (n_iters, n_keys) or (n_seeds, n_iters, n_keys); seeds are drawn thin.
+    ``values`` is (n_iters, n_keys) or (n_seeds, n_iters, n_keys); one line per seed, named in
+    a legend (up to 10 seeds) or numbered by a colour bar (more), ``ylabel`` the statistic.
     """
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
     v = np.asarray(values)
     if v.ndim == 2:
         v = v[None]
-    n = len(keys)
+    n, n_seeds = len(keys), v.shape[0]
     fig, axs = stacked_axes(n, height=1.5)
+    few = n_seeds <= _SEED_LEGEND_MAX
+    cmap, norm = colormaps["viridis"], Normalize(0, max(n_seeds - 1, 1))
     for j, (ax, k) in enumerate(zip(axs, keys)):
-        for s in range(v.shape[0]):
-            ax.plot(iters, v[s, :, j], lw=0.9, alpha=0.8, color=f"C{s % 10}")
+        for s in range(n_seeds):
+            ax.plot(iters, v[s, :, j], lw=0.9, alpha=0.8, color=f"C{s}" if few else cmap(norm(s)),
+                    label=f"seed {s}" if few and n_seeds > 1 else None)
         if mark is not None:
             ax.axvline(mark, color="k", lw=0.8, ls=":")
-        ax.set_ylabel(k, fontsize=8)
+        ax.set_ylabel(f"{k}\n({ylabel})" if ylabel else k, fontsize=8)
         ax.grid(alpha=0.3)
+    if few:
+        legend_above(fig)
+    else:
+        fig.colorbar(ScalarMappable(norm, cmap), ax=list(axs), label="seed", aspect=40)
     axs[0].set_title(title + (f" (dotted: iteration {mark})" if mark is not None else ""))
     axs[-1].set_xlabel("iteration")
     axs[-1].set_xscale("symlog", linthresh=10)
@@ -71,17 +87,23 @@ def fig_derivative_history(iters: Float[ArrayLike, " snapshots"],
 
 def fig_derivatives_over_data(t: Float[ArrayLike, " samples"], D: Float[ArrayLike, "samples keys"],
                               keys: Sequence[str], *, reference: Mapping | None = None,
+                              truth: Mapping | None = None, reference_label: str = "EEM",
                               title="PDM derivatives at every sample") -> Figure:
-    """Figs. 6-7: each derivative over the samples, with a reference value (e.g. EEM) dashed."""
+    """Figs. 6-7: each derivative over the samples, with a reference value (e.g. EEM, labelled
+    ``reference_label``) dashed and, where known (the simulated twin), the ``truth`` solid.
+    ``reference`` and ``truth`` map a key to a number (None or a missing key: not drawn)."""
     D = np.asarray(D)
     fig, axs = stacked_axes(len(keys), height=1.4)
     for j, (ax, k) in enumerate(zip(axs, keys)):
         ax.plot(t, D[:, j], lw=0.8, color="C0", label="PDM")
-        if reference and k in reference and reference[k] is not None:
-            ax.axhline(reference[k], color="C1", ls="--", lw=1.0, label="EEM")
+        if reference and reference.get(k) is not None:
+            ax.axhline(reference[k], color="C1", ls="--", lw=1.1, label=reference_label)
+        if truth and truth.get(k) is not None:
+            ax.axhline(truth[k], color="k", ls="-", lw=1.0, alpha=0.8, label="truth")
         ax.set_ylabel(k, fontsize=8)
+        ax.margins(y=0.08)
         ax.grid(alpha=0.3)
-    axs[0].legend(loc="upper right", ncol=2, fontsize=8)
+    legend_above(fig)
     axs[0].set_title(title)
     axs[-1].set_xlabel("sample time (s, records joined)")
     return fig
@@ -100,13 +122,14 @@ def fig_reconstruction(t: Float[ArrayLike, " samples"], Y: Float[ArrayLike, "sam
         ax.plot(t, Y_eem[:, i], color="C1", lw=0.9, ls=":", label="EEM")
         ax.set_ylabel(n)
         ax.grid(alpha=0.3)
-        lo, hi = float(np.min(Y[:, i])), float(np.max(Y[:, i]))
-        sc.plot(Y_eem[:, i], Y_pdm[:, i], ".", ms=1.5, color="C2")
-        sc.plot([lo, hi], [lo, hi], "k-", lw=0.6)
+        lo = float(min(np.min(Y_pdm[:, i]), np.min(Y_eem[:, i])))
+        hi = float(max(np.max(Y_pdm[:, i]), np.max(Y_eem[:, i])))
+        sc.plot(Y_eem[:, i], Y_pdm[:, i], ".", ms=1.5, color="C2", label="PDM against EEM, each sample")
+        sc.plot([lo, hi], [lo, hi], "k-", lw=0.6, label="equal")
         sc.set_xlabel(f"{n} from EEM", fontsize=8)
         sc.set_ylabel(f"{n} from PDM", fontsize=8)
         sc.grid(alpha=0.3)
-    axs[0, 0].legend(loc="upper right", ncol=3, fontsize=8)
+    legend_above(fig, markerscale=4)
     axs[0, 0].set_title(title)
     axs[-1, 0].set_xlabel("sample time (s, records joined)")
     return fig
@@ -114,19 +137,23 @@ def fig_reconstruction(t: Float[ArrayLike, " samples"], Y: Float[ArrayLike, "sam
 
 def fig_cost_history(histories: Mapping[str, np.ndarray], *, checkpoints=TABLE1_CHECKPOINTS,
                      title="Training cost (Eq. 15, summed over outputs)") -> Figure:
-    """Table 1 as a picture: cost against iteration for each method, checkpoints marked."""
+    """Table 1 as a picture: cost against iteration for each method (from iteration 1, the
+    log axis has no 0), the checkpoints the runs reach dotted."""
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
+    last = 1
     for name, h in histories.items():
         h = np.asarray(h)
         it = np.arange(h.shape[-1])
-        ax.loglog(np.maximum(it, 1), h, label=name, lw=1.1)
-    for c in checkpoints:
-        ax.axvline(c, color="0.7", lw=0.6, ls=":")
+        ax.loglog(it[1:], h[..., 1:], label=name, lw=1.1)
+        last = max(last, int(it[-1]))
+    shown = [c for c in checkpoints if c <= last]
+    for i, c in enumerate(shown):
+        ax.axvline(c, color="0.6", lw=0.7, ls=":", label="Table 1 checkpoints" if i == 0 else None)
     ax.set_xlabel("iteration")
     ax.set_ylabel("cost E(w)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    legend_above(fig)
     ax.set_title(title)
     return fig
 
@@ -140,6 +167,7 @@ def reproduction_figures(rep: Reproduction) -> dict[str, Figure]:
     names = list(rep.outputs)
     figs["fig02_03_measured_vs_network.png"] = fig_measured_vs_predicted(rep.t_plot, rep.Y, rep.predicted, names)
     keys = [[derivative_key(o, i) for i in rep.inputs] for o in rep.outputs]
+    truth = rep.table2.get("truth") or {}  # the twin's known derivatives (truth_table)
     for jo, o in enumerate(rep.outputs):
         figs[f"fig04_05_rms_history_{o}.png"] = fig_derivative_history(
             rep.rms_iters, np.moveaxis(rep.rms_history[:, :, jo, :], 1, 0), keys[jo],
@@ -147,6 +175,8 @@ def reproduction_figures(rep: Reproduction) -> dict[str, Figure]:
         figs[f"fig06_07_derivatives_{o}.png"] = fig_derivatives_over_data(
             rep.t_plot, np.mean(rep.pdm_samples[:, :, jo, :], axis=0), keys[jo],
             reference={k: rep.table2["EEM"][k]["avg"] for k in keys[jo]},
-            title=f"PDM {o} derivatives at every sample (seed mean) and EEM estimates")
+            truth={k: truth[k]["avg"] for k in keys[jo] if k in truth} or None,
+            title=f"PDM {o} derivatives at every sample (seed mean), EEM estimates"
+                  + (" and the truth" if truth else ""))
     figs["fig08_13_reconstruction.png"] = fig_reconstruction(rep.t_plot, rep.Y, rep.recon_pdm, rep.recon_eem, names)
     return figs

@@ -6,6 +6,7 @@ import numpy as np
 
 from .._errors import AeroderivError
 from .._keys import derivative_key
+from ..report import legend_above
 from ._result import StudyResult
 
 __all__ = ["fig_seed_spread", "fig_seed_bands", "fig_study_costs"]
@@ -30,16 +31,19 @@ def fig_seed_spread(result: StudyResult, *, title=None):
             v = st.per_seed_avg[:, j, i]
             ref = max(abs(float(st.seed_avg[j, i])), 1e-300)
             rel = (v - st.seed_avg[j, i]) / ref * 100.0
-            ax.plot(i + np.linspace(-0.15, 0.15, v.size), rel, "o", ms=3, color="C0")
+            ax.plot(i + np.linspace(-0.15, 0.15, v.size), rel, "o", ms=3, color="C0",
+                    label="each seed's sample average")
             lo = (st.seed_bands[lo_i, j, i] - st.seed_avg[j, i]) / ref * 100.0
             hi = (st.seed_bands[hi_i, j, i] - st.seed_avg[j, i]) / ref * 100.0
-            ax.vlines(i + 0.25, lo, hi, color="C3", lw=3, alpha=0.6)
+            ax.vlines(i + 0.25, lo, hi, color="C3", lw=3, alpha=0.6,
+                      label=f"p{q[lo_i]:g}-p{q[hi_i]:g} over seeds")
         ax.axhline(0.0, color="0.5", lw=0.8)
         ax.set_xticks(range(n_in), [derivative_key(m.outputs[j], x) for x in m.inputs])
         ax.set_ylabel("seed avg - AVG\n(% of |AVG|)")
         ax.grid(alpha=0.3)
-    axs[0].set_title(title or f"Spread over {len(st.seeds)} seeds (dots: each seed's sample average; "
-                     f"bar: p{q[lo_i]:g}-p{q[hi_i]:g})", fontsize=9)
+    legend_above(fig)
+    axs[0].set_title(title or f"Spread over {len(st.seeds)} seeds of each derivative's sample average",
+                     fontsize=9)
     return fig
 
 
@@ -77,10 +81,14 @@ def fig_seed_bands(result: StudyResult, t=None, *, pairs=None, title=None):
         ax.axhline(st.pooled_avg[j, i], color="C3", lw=0.9, ls="--", label="pooled AVG")
         ax.set_ylabel(derivative_key(o, x))
         ax.grid(alpha=0.3)
-    axs[0].legend(loc="upper right", fontsize=7, ncol=3)
+    legend_above(fig)
     axs[-1].set_xlabel("time (s)" if t_given else "sample")
     axs[0].set_title(title or "PDM derivatives at every sample: spread over the seeds", fontsize=9)
     return fig
+
+
+#: Line colours of the outputs of ok seeds: the colour cycle without red (C3), a failed seed's.
+_OK_COLOURS = tuple(f"C{i}" for i in range(10) if i != 3)
 
 
 def fig_study_costs(result: StudyResult, *, title=None):
@@ -91,16 +99,19 @@ def fig_study_costs(result: StudyResult, *, title=None):
     fig = Figure(figsize=(8.0, 3.6), layout="constrained")
     ax = fig.subplots()
     it = np.arange(h.shape[-1])
+    labelled = set()
     for s in range(h.shape[0]):
         rows = h[s] if h.ndim == 3 else h[s][None]
         for k, row in enumerate(rows):
-            label = None
-            if s == 0 and h.ndim == 3:
-                label = result.config.outputs[k]
-            color = "C3" if not result.ok[s] else (f"C{k}" if h.ndim == 3 else "C0")
-            ax.semilogy(it, row, color=color, lw=0.7, alpha=0.7, label=label)
-    if h.ndim == 3:
-        ax.legend(fontsize=8)
+            if not result.ok[s]:
+                color, label = "C3", "failed seed"
+            elif h.ndim == 3:
+                color, label = _OK_COLOURS[k % len(_OK_COLOURS)], result.config.outputs[k]
+            else:
+                color, label = "C0", "each seed"
+            ax.semilogy(it, row, color=color, lw=0.7, alpha=0.7, label=None if label in labelled else label)
+            labelled.add(label)
+    legend_above(fig)
     ax.set_xlabel("iteration")
     ax.set_ylabel("cost (Eq. 15, scaled)")
     ax.grid(alpha=0.3, which="both")
