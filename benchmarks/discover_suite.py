@@ -13,6 +13,17 @@ threshold: the largest |t| of any candidate on a clean flight is reported).
 
 Writes the JSON of every run and prints a Markdown table (pasted into benchmarks/README.md).
 
+    python benchmarks/discover_suite.py --grid forms [--iterations N] [--seeds S]
+        [--effects a,b] [--noise-seeds K] [-o benchmarks/results/discover_forms.json]
+
+runs the form grid instead (:data:`aeroderiv_jax.discover.FORM_EFFECTS`: slope breaks of the
+aileron effectiveness at several knots and slope changes, cubes and squares of da, on
+:func:`aeroderiv_jax.discover.form_manoeuvres`: bank-to-bank at 4, 7 and 10 deg among elevator
+3-2-1-1s and rudder doublets; 5% noise white and tau = 0.5 s; plus the clean control), the
+workflow on the coefficients only (no aircraft: the form choice does not use the simulation).
+A run passes when it names the hidden term in its form and nothing else, and for a break when
+the true knot lies in the interval the report gives (between the flown levels that bracket it).
+
     python benchmarks/discover_suite.py --real ../shared/data/attas/fAttas_qst01.asc
         [-o benchmarks/results/qst01]
 
@@ -29,7 +40,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tall least squares on a busy machine
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -43,8 +53,9 @@ import numpy as np  # noqa: E402
 
 from aeroderiv_jax._io import atomic_write_json, provenance  # noqa: E402
 from aeroderiv_jax.aircraft import ATTAS  # noqa: E402
-from aeroderiv_jax.discover import (EFFECTS, NOISE_CONDITIONS, DiscoverConfig, add_noise,  # noqa: E402
-                                    discover, suite_flight)
+from aeroderiv_jax.discover import (EFFECTS, FORM_EFFECTS, FORM_NOISE, NOISE_CONDITIONS,  # noqa: E402
+                                    DiscoverConfig, add_noise, discover, form_flight,
+                                    suite_flight, term, term_name)
 
 
 def run_one(flight, effect, frac, tau, seed, cfg):
@@ -83,6 +94,111 @@ def run_one(flight, effect, frac, tau, seed, cfg):
     return row
 
 
+def form_truth_name(effect):
+    spec = FORM_EFFECTS[effect]
+    return term_name(spec["coefficient"], term(spec["factors"], spec["kind"], spec.get("knot")))
+
+
+def run_form(flight, effect, frac, tau, seed, cfg):
+    """One run of the form grid (module docstring)."""
+    noisy = add_noise(flight, frac, tau, seed=seed)
+    t0 = time.perf_counter()
+    res = discover(noisy, None, config=cfg)
+    wall = time.perf_counter() - t0
+    names = [e["name"] for e in res.refit.effects]
+    expected = [form_truth_name(effect)] if effect else []
+    row = {"effect": effect or "clean", "fraction": frac, "tau": tau, "seed": seed,
+           "named": names, "expected": expected, "correct": sorted(names) == sorted(expected),
+           "wall_s": round(wall, 1), "threshold": res.naming.threshold,
+           "max_abs_t_rejected": max([abs(c["t"]) for c in res.naming.candidates
+                                      if not c["accepted"]], default=0.0)}
+    row["pass"] = row["correct"]
+    if effect:
+        spec = FORM_EFFECTS[effect]
+        found = [e for e in res.refit.effects if e["name"] == expected[0]]
+        row["truth"] = spec["value"]
+        if found:
+            e = found[0]
+            row["estimate"], row["std_error"] = e["estimate"], e["std_error"]
+            form = e.get("form") or {}
+            row["form_scores"] = form.get("scores")
+            row["runner_up"], row["delta_bic"] = form.get("runner_up"), form.get("delta_bic")
+            row["decided"] = form.get("decided")
+            row["sentence"] = e["sentence"]
+            if spec["kind"] == "break":
+                k = spec["knot"]["da"]
+                ki = e["knot_interval"]
+                lo, hi = ki["between"]
+                row["knot_truth_deg"] = math.degrees(k)
+                row["knot_deg"] = math.degrees(e["knot"]["da"])
+                row["knot_between_deg"] = [None if v is None else math.degrees(v) for v in (lo, hi)]
+                row["knot_profile_deg"] = [math.degrees(v) for v in ki["profile"]]
+                row["knot_in_interval"] = bool((lo is None or lo <= k) and (hi is None or k <= hi))
+                row["pass"] = row["pass"] and row["knot_in_interval"]
+    return row
+
+
+def markdown_forms(rows) -> str:
+    lines = ["| hidden effect | noise | named | estimate (truth) | runner-up (BIC higher by) | "
+             "knot: flown levels bracketing it, deg (truth) | pass |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        noise = f"{100 * r['fraction']:.0f}% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
+        named = ", ".join(r["named"]) or "nothing"
+        est = f"{r['estimate']:.4g} ({r['truth']:.4g})" if "estimate" in r else ""
+        ru = ""
+        if r.get("runner_up"):
+            ru = f"{r['runner_up']} ({r['delta_bic']:.1f})" + ("" if r["decided"] else ", undecided")
+        kn = ""
+        if "knot_between_deg" in r:
+            lo, hi = r["knot_between_deg"]
+            kn = (f"{'-' if lo is None else f'{lo:.2f}'} to {'-' if hi is None else f'{hi:.2f}'} "
+                  f"({r['knot_truth_deg']:.2f}); best {r['knot_deg']:.2f}")
+        lines.append(f"| {r['effect']} | {noise} | {named} | {est} | {ru} | {kn} | "
+                     f"{'yes' if r['pass'] else 'NO'} |")
+    eff = [r for r in rows if r["effect"] != "clean"]
+    right = sum(r["correct"] for r in eff)
+    lines.append("")
+    lines.append(f"Right form and nothing else: {right}/{len(eff)} effect flights "
+                 f"({100 * right / max(len(eff), 1):.0f}%); knot within the reported interval: "
+                 f"{sum(r.get('knot_in_interval', False) for r in eff)}/"
+                 f"{sum('knot_truth_deg' in r for r in eff)} breaks named; clean control: "
+                 f"{sum(r['pass'] for r in rows if r['effect'] == 'clean')}/"
+                 f"{sum(r['effect'] == 'clean' for r in rows)} name nothing.")
+    return "\n".join(lines)
+
+
+def main_forms(args):
+    args.output = args.output or "benchmarks/results/discover_forms.json"
+    cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds)
+    effects = [e for e in (args.effects or ",".join(FORM_EFFECTS)).split(",") if e]
+    rows = []
+    t_start = time.perf_counter()
+    for effect in effects + [None]:
+        flight = form_flight(effect)
+        for seed in range(1, args.noise_seeds + 1):
+            for frac, tau in FORM_NOISE:
+                row = run_form(flight, effect, frac, tau, seed, cfg)
+                rows.append(row)
+                print(f"{row['effect']:>20} {100 * frac:.0f}% tau={tau:.1f} seed={seed}: named "
+                      f"{row['named']} runner-up {row.get('runner_up')} "
+                      f"({row.get('delta_bic') or float('nan'):.1f}) knot "
+                      f"{row.get('knot_between_deg')} pass={row['pass']} ({row['wall_s']} s)",
+                      flush=True)
+    total = time.perf_counter() - t_start
+    out = {"rows": rows, "grid": "forms", "config": cfg.to_dict(), "total_s": total,
+           "provenance": provenance(config={"grid": "forms", "effects": effects},
+                                    seeds={"noise": f"1..{args.noise_seeds}"})}
+    atomic_write_json(Path(args.output), out)
+    print()
+    print(markdown_forms(rows))
+    eff = [r for r in rows if r["effect"] != "clean"]
+    ok = (sum(r["pass"] for r in eff) >= 0.95 * len(eff)
+          and all(r["pass"] for r in rows if r["effect"] == "clean"))
+    print(f"\nall {sum(r['pass'] for r in rows)}/{len(rows)} runs pass; {total:.0f} s")
+    return 0 if ok else 1
+
+
 def run_real(path, out, iterations):
     from aeroderiv_jax.discover import write_report
     from aeroderiv_jax.flight import coefficients_from_raw, read_attas
@@ -108,7 +224,12 @@ def run_real(path, out, iterations):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", choices=("full", "small"), default="full")
-    ap.add_argument("--effects", default=",".join(EFFECTS), help="comma-separated effects")
+    ap.add_argument("--effects", default=None, help="comma-separated effects")
+    ap.add_argument("--grid", choices=("suite", "forms"), default="suite",
+                    help="the hidden-effect suite, or the form grid (power or break)")
+    ap.add_argument("--seeds", type=int, default=DiscoverConfig().seeds,
+                    help="network seeds of the workflow")
+    ap.add_argument("--noise-seeds", type=int, default=1, help="noise seeds per form-grid flight")
     ap.add_argument("--clean-seeds", type=int, default=3, help="noise seeds of the clean control")
     ap.add_argument("--iterations", type=int, default=DiscoverConfig().iterations)
     ap.add_argument("-o", "--output", default=None)
@@ -116,9 +237,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.real:
         return run_real(args.real, args.output or "benchmarks/results/qst01", args.iterations)
+    if args.grid == "forms":
+        return main_forms(args)
     args.output = args.output or "benchmarks/results/discover_suite.json"
-    cfg = DiscoverConfig(iterations=args.iterations)
-    effects = [e for e in args.effects.split(",") if e]
+    cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds)
+    effects = [e for e in (args.effects or ",".join(EFFECTS)).split(",") if e]
     rows = []
     t_start = time.perf_counter()
     for effect in effects + [None]:

@@ -34,7 +34,7 @@ from aeroderiv_jax.discover._stats import (
 from aeroderiv_jax.discover._terms import design_matrix
 from aeroderiv_jax.sim._terms import evaluate_term
 from aeroderiv_jax.discover._report import term_derivative
-from aeroderiv_jax.discover._select import _profile_knot
+from aeroderiv_jax.discover._select import _knot_range, _profile_knot
 
 EPS = np.finfo(float).eps
 
@@ -261,7 +261,11 @@ def test_profile_knot_recovers_a_break():
     k0 = 0.087
     y = A @ [0.01, -0.19] + 0.1 * np.sign(x) * np.maximum(np.abs(x) - k0, 0)
     k, sse = _profile_knot(A, x, y, 40)
-    step = (np.quantile(np.abs(x), 0.95) - np.quantile(np.abs(x), 0.2)) / 39 / 10
+    # the grid spans every knot with 1% of the samples on either side (_knot_range)
+    lo, hi = _knot_range(x)
+    ax = np.sort(np.abs(x))
+    assert (lo, hi) == (ax[9], ax[-11])
+    step = (hi - lo) / 39 / 10
     assert abs(k - k0) <= step and sse < 1e-6 * np.sum((y - y.mean()) ** 2)
     forms = candidate_forms("da", "da")
     assert [f.kind for f in forms] == ["term", "term", "break"]

@@ -10,7 +10,9 @@ missing, and how much the gap shrinks once it is added.
 * simulation of a coefficient model against the measured flight: :func:`simulate_model`,
   :func:`state_sensitivity`;
 * the hidden-effect suite: :data:`EFFECTS`, :data:`NOISE_CONDITIONS`, :func:`suite_flight`,
-  :func:`suite_manoeuvres`, :func:`add_noise`.
+  :func:`suite_manoeuvres`, :func:`add_noise`; the form grid (power or break of a control
+  flown at three amplitudes): :data:`FORM_EFFECTS`, :data:`FORM_NOISE`, :func:`form_flight`,
+  :func:`form_manoeuvres`.
 
 The statistics (:mod:`._stats`), the flexible network (:mod:`._network`) and the benchmark's
 baselines (:mod:`._baselines`) are the workflow's parts.
@@ -32,8 +34,12 @@ from ._report import write_report as write_report
 from ._simulate import simulate_model as simulate_model
 from ._simulate import state_sensitivity as state_sensitivity
 from ._suite import EFFECTS as EFFECTS
+from ._suite import FORM_EFFECTS as FORM_EFFECTS
+from ._suite import FORM_NOISE as FORM_NOISE
 from ._suite import NOISE_CONDITIONS as NOISE_CONDITIONS
 from ._suite import add_noise as add_noise
+from ._suite import form_flight as form_flight
+from ._suite import form_manoeuvres as form_manoeuvres
 from ._suite import suite_flight as suite_flight
 from ._suite import suite_manoeuvres as suite_manoeuvres
 from ._terms import linear_baseline as linear_baseline

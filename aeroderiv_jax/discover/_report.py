@@ -87,6 +87,16 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
         L.append("")
         for e in effects:
             L.append(f"- {e['sentence']}")
+        forms = [e for e in effects if e.get("form") and len(e["form"]["scores"]) > 1]
+        if forms:
+            L.append("")
+            L.append("Form of each effect (" + forms[0]["form"]["criterion"] + "):")
+            L.append("")
+            L.append("| effect | forms compared (BIC above the best) | decided |")
+            L.append("|---|---|---|")
+            for e in forms:
+                sc = ", ".join(f"{z['name']} {z['delta_bic']:+.1f}" for z in e["form"]["scores"])
+                L.append(f"| {e['name']} | {sc} | {'yes' if e['form']['decided'] else 'no'} |")
     L.append("")
     L.append("## Gap (RMS of measured minus model) before and after")
     L.append("")
@@ -138,36 +148,123 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
     return "\n".join(L)
 
 
-def _shade(ax, windows, channel, t):
-    """Shade the windows of ``channel`` (times in s) on an axis of sample numbers."""
+def _shade(ax, windows, channel):
+    """Shade the windows of ``channel`` on an axis of time in seconds (the windows' own unit);
+    the first is labelled for the legend."""
+    label = "window beyond the noise"
     for w in windows:
         if w["channel"] == channel:
-            i0, i1 = np.searchsorted(t, [w["t_start"], w["t_end"]])
-            ax.axvspan(i0, i1, color="tab:red", alpha=0.15, lw=0)
+            ax.axvspan(w["t_start"], w["t_end"], color="tab:red", alpha=0.15, lw=0, label=label)
+            label = None
+
+
+def _time_axis(flight):
+    """The flight's time (s) and segment starts, for plots that break their lines between
+    segments (a line across the gap between two manoeuvres would be drawn data)."""
+    return np.asarray(flight.t, float), tuple(flight.segments)
+
+
+def fig_residuals(t, residuals_before: dict, residuals_after: dict, outputs, windows, *,
+                  segments=(0,), title="Measured minus model (shaded: windows beyond the noise)"):
+    """Residual of each coefficient before and after the effects against time (s), the
+    disagreement windows (``t_start``/``t_end`` in s) shaded, lines broken at ``segments``."""
+    from matplotlib.figure import Figure
+
+    from ..report import break_at, legend_above
+
+    n = len(outputs)
+    tb = break_at(t, segments)
+    fig = Figure(figsize=(10, 1.9 * n + 0.8), layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
+    for ax, c in zip(axes[:, 0], outputs):
+        ax.plot(tb, break_at(residuals_before[c], segments), color="0.55", lw=0.7, label="baseline")
+        ax.plot(tb, break_at(residuals_after[c], segments), color="tab:blue", lw=0.7, label="with the effects")
+        _shade(ax, windows, c)  # drawn below the lines all the same (a patch's zorder)
+        ax.set_ylabel(f"{c} residual")
+        ax.grid(alpha=0.3)
+    legend_above(fig)
+    axes[0, 0].set_title(title)
+    axes[-1, 0].set_xlabel("time (s)")
+    return fig
+
+
+def _angle(ch: str) -> bool:
+    return ch in ("alpha", "beta", "da", "de", "dr")
+
+
+def fig_derivative_map(panels, data: dict, *, ncols: int = 3):
+    """The network's PDM derivative against the channel that revealed each effect, with the
+    baseline's and the new model's derivative: one panel per entry of ``panels``, at most
+    ``ncols`` a row. ``panels``: (coefficient, d_channel, vs_channel, title, pdm (n,),
+    baseline (n,), with the effect (n,)); ``data``: channel -> values (n,), angles in rad
+    (drawn in deg; the derivatives stay per rad, as the tables give them)."""
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    from ..report import legend_above
+
+    n = len(panels)
+    cols = max(1, min(ncols, n))
+    rows = -(-n // cols)
+    fig = Figure(figsize=(4.3 * cols, 3.4 * rows + 0.5), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    for ax, (c, d_ch, vs_ch, name, D, dm_before, dm_after) in zip(axes.ravel(), panels):
+        x = np.asarray(data[vs_ch], float) * (180 / math.pi if _angle(vs_ch) else 1.0)
+        order = np.argsort(x)
+        ax.scatter(x, D, s=3, color="0.5", alpha=0.5, lw=0, label="network PDM", rasterized=True)
+        for dm, lab, col in ((dm_before, "baseline", "k"), (dm_after, "with the effect", "tab:red")):
+            ax.scatter(x[order], np.broadcast_to(dm, np.shape(D))[order], color=col, s=2, lw=0, label=lab,
+                       rasterized=True)
+        key = f"{c}_{term_name('X', Term(((d_ch, 1.0),))).split('_', 1)[1]}"
+        ax.set_xlabel(f"{vs_ch} ({'deg' if _angle(vs_ch) else '-'})")
+        ax.set_ylabel(f"d{c}/d{d_ch} ({key}{', 1/rad' if _angle(d_ch) else ''})")
+        ax.set_title(name, fontsize=9)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.yaxis.set_major_locator(MaxNLocator(6))
+        ax.ticklabel_format(style="sci", scilimits=(-2, 3), useMathText=True)
+        ax.grid(alpha=0.3)
+    legend_above(fig, markerscale=4)
+    return fig
+
+
+def fig_simulation(t, measured: dict, before: dict, after: dict, states, windows, *, segments=(0,),
+                   title="Simulation with the measured controls against the measurement"):
+    """Each simulated state (rad, rad/s; drawn in deg, deg/s) measured, simulated with the
+    baseline and with the effects, against time (s); windows shaded, lines broken at segments."""
+    from matplotlib.figure import Figure
+
+    from ..report import break_at, legend_above
+
+    tb = break_at(t, segments)
+    fig = Figure(figsize=(10, 1.7 * len(states) + 0.8), layout="constrained")
+    axes = fig.subplots(len(states), 1, sharex=True, squeeze=False)
+    f = 180 / math.pi
+    for ax, s in zip(axes[:, 0], states):
+        ax.plot(tb, f * break_at(measured[s], segments), color="k", lw=0.9, label="measured")
+        for sim, kw in ((before, dict(color="0.55", ls="--", label="baseline")),
+                        (after, dict(color="tab:red", label="with the effects"))):
+            x = np.where(np.isfinite(sim[s]), sim[s], np.nan)
+            ax.plot(tb, f * break_at(x, segments), lw=0.8, **kw)
+        _shade(ax, windows, s)
+        ax.set_ylabel(f"{s} ({'deg/s' if s in ('p', 'q', 'r') else 'deg'})")
+        ax.grid(alpha=0.3)
+    legend_above(fig)
+    axes[0, 0].set_title(title)
+    axes[-1, 0].set_xlabel("time (s)")
+    return fig
 
 
 def figures(res: DiscoverResult) -> dict:
     """matplotlib figures of a :class:`DiscoverResult`: {"residuals", "derivative_map",
     "simulation" (when simulated)}."""
-    from matplotlib.figure import Figure
-
     figs = {}
-    n = len(res.outputs)
-    t = res.flight.t
+    t, segments = _time_axis(res.flight)
     before, after = res.baseline, res.refit
     windows = res.disagreement.windows
-    idx = np.arange(len(t))
-    fig = Figure(figsize=(10, 1.9 * n + 0.6), layout="constrained")
-    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
-    for ax, c in zip(axes[:, 0], res.outputs):
-        _shade(ax, windows, c, t)
-        ax.plot(idx, before.fit.residuals[c], color="0.55", lw=0.7, label="baseline")
-        ax.plot(idx, after.fit.residuals[c], color="tab:blue", lw=0.7, label="with the effects")
-        ax.set_ylabel(f"{c} residual")
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    axes[0, 0].set_title("Measured minus model (shaded: windows beyond the noise)")
-    axes[-1, 0].set_xlabel("sample (segments joined)")
-    figs["residuals"] = fig
+    figs["residuals"] = fig_residuals(t, before.fit.residuals, after.fit.residuals, res.outputs, windows,
+                                      segments=segments)
 
     ff = res.naming.flexible
     chans = list(ff.inputs)
@@ -185,43 +282,20 @@ def figures(res: DiscoverResult) -> dict:
                 panels.append((c, sc[0].pair[0], sc[0].pair[1], None))
                 break
     if panels:
-        fig = Figure(figsize=(5 * len(panels), 4), layout="constrained")
-        axes = fig.subplots(1, len(panels), squeeze=False)
-        for ax, (c, d_ch, vs_ch, name) in zip(axes[0], panels):
-            k, i, j = ff.outputs.index(c), chans.index(d_ch), chans.index(vs_ch)
+        drawn = []
+        for c, d_ch, vs_ch, name in panels:
+            k, i = ff.outputs.index(c), chans.index(d_ch)
             D = ff.jacobian[:, :, k, i].mean(axis=0)
-            ax.scatter(data[vs_ch], D, s=3, color="0.5", alpha=0.5, label="network PDM")
-            order = np.argsort(data[vs_ch])
-            for fit, lab, col in ((before.fit, "baseline", "k"),
-                                  (after.fit, "with the effect", "tab:red")):
-                dm = sum(th * term_derivative(u, d_ch, data)
-                         for u, th in zip(fit.model[c], fit.theta[c]))
-                ax.scatter(data[vs_ch][order], np.broadcast_to(dm, D.shape)[order], color=col, s=2,
-                           label=lab)
-            key = f"{c}_{term_name('X', Term(((d_ch, 1.0),))).split('_', 1)[1]}"
-            ax.set_xlabel(f"{vs_ch} ({'rad' if vs_ch in ('alpha', 'beta', 'da', 'de', 'dr') else '-'})")
-            ax.set_ylabel(f"d{c}/d{d_ch} ({key})")
-            ax.set_title(name or f"strongest curvature: {d_ch}, {vs_ch} (nothing named)", fontsize=9)
-            ax.legend(fontsize=7)
-        figs["derivative_map"] = fig
+            dms = [sum(th * term_derivative(u, d_ch, data) for u, th in zip(fit.model[c], fit.theta[c]))
+                   for fit in (before.fit, after.fit)]
+            drawn.append((c, d_ch, vs_ch, name or f"strongest curvature: {d_ch}, {vs_ch} (nothing named)",
+                          D, *dms))
+        figs["derivative_map"] = fig_derivative_map(drawn, data)
 
     if before.simulation is not None:
         states = list(before.simulation["simulated"])
-        fig = Figure(figsize=(10, 1.7 * len(states) + 0.6), layout="constrained")
-        axes = fig.subplots(len(states), 1, sharex=True, squeeze=False)
-        for ax, s in zip(axes[:, 0], states):
-            _shade(ax, windows, s, t)
-            f = 180 / math.pi
-            ax.plot(idx, f * res.flight[s], color="k", lw=0.9, label="measured")
-            for sim, kw in ((before.simulation, dict(color="0.55", ls="--", label="baseline")),
-                            (after.simulation, dict(color="tab:red", label="with the effects"))):
-                x = np.where(np.isfinite(sim[s]), sim[s], np.nan)
-                ax.plot(idx, f * x, lw=0.8, **kw)
-            ax.set_ylabel(f"{s} ({'deg/s' if s in ('p', 'q', 'r') else 'deg'})")
-        axes[0, 0].legend(loc="upper right", fontsize=8)
-        axes[0, 0].set_title("Simulation with the measured controls against the measurement")
-        axes[-1, 0].set_xlabel("sample (segments joined)")
-        figs["simulation"] = fig
+        figs["simulation"] = fig_simulation(t, {s: res.flight[s] for s in states}, before.simulation,
+                                            after.simulation, states, windows, segments=segments)
     return figs
 
 

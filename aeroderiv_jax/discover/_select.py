@@ -3,7 +3,10 @@
 Each channel pair the network's PDM Hessians rank high becomes candidate terms
 (:func:`candidate_forms`: a product x_i x_j; for i = j the powers x_i^2, x_i^3 and a slope
 break whose knot is found by profile least squares, :func:`_profile_knot`); the form of a pair
-is chosen by BIC with the residuals' effective sample size. Channels absent from the baseline
+is chosen on equal footing by the BIC of a regression with AR(p) errors, the knot counted as a
+parameter (:func:`compare_forms`), with the runner-up and its margin reported, the knot's
+interval between the flown amplitudes (:func:`knot_interval`), and where power and break cannot
+be told apart, the amplitude that would separate them. Channels absent from the baseline
 are proposed as linear terms by the first derivatives. Forward selection per coefficient
 (:func:`select_terms`): the candidate with the largest prewhitened-GLS/HAC t statistic
 (:func:`._stats.term_test`) is added when |t| passes the threshold, its least-squares and GLS
@@ -20,20 +23,33 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+import scipy.stats
 from jaxtyping import Float
 
 from .._errors import AeroderivError
 from ..sim._terms import Term, evaluate_term, term
 from ._records import DiscoverConfig, Found, Proposal
-from ._stats import autocovariance, gram_condition, hv_block_cv, ols, term_test
+from ._stats import (ar_filter, ar_regression_bic, diff_noise_std, gram_condition, hv_block_cv, ols,
+                     segment_bounds, term_test)
 from ._terms import design_matrix, term_name
 
-__all__ = ["MAX_CONDITION", "ALIAS_CORRELATION", "check_rank", "candidate_forms", "proposals",
-           "select_terms"]
+__all__ = ["MAX_CONDITION", "ALIAS_CORRELATION", "FORM_DECISIVE", "check_rank", "candidate_forms",
+           "proposals", "compare_forms", "flown_levels", "knot_interval", "select_terms"]
 
 #: designs whose column-scaled condition number exceeds this are treated as collinear
 #: (cond^2 * eps = 1e-6: six digits of the Gram matrix left)
 MAX_CONDITION = 1e5
+
+#: the share of the samples a knot needs on either side of it (and at least 10)
+KNOT_SUPPORT = 0.01
+
+#: a control held this long (s) at one value is a flown level (plateau)
+HOLD_S = 0.5
+
+#: BIC difference between the best form of a pair and the runner-up at which the flight
+#: decides between them (Kass & Raftery 1995: above 10, "very strong"; a Bayes factor above
+#: e^5 = 148); below it the report says the two cannot be told apart at the flown amplitudes
+FORM_DECISIVE = 10.0
 
 #: a candidate whose part orthogonal to the model correlates this much with the named term's
 #: explains the data almost as well: the flight cannot tell the two apart
@@ -46,13 +62,26 @@ def check_rank(A: Float[np.ndarray, "samples terms"], c: str, terms: Sequence[Te
                              f"({', '.join(term_name(c, t) for t in terms)}); drop one")
 
 
+def _knot_range(x):
+    """(lo, hi) of the knots a hinge of ``x`` may have: at least :data:`KNOT_SUPPORT` of the
+    samples (and 10) on either side of the knot in |x|, so that both slopes are seen."""
+    ax = np.sort(np.abs(np.asarray(x, float)))
+    m = max(10, int(math.ceil(KNOT_SUPPORT * ax.size)))
+    if ax.size <= 2 * m:
+        return None
+    return float(ax[m - 1]), float(ax[-m - 1])
+
+
 def _profile_knot(A, x, y, n_knots):
     """The knot k of the hinge sign(x) max(|x| - k, 0) that minimises the least-squares SSE of
-    y on [A, hinge], over a grid between the 20% and 95% quantiles of |x|, then refined."""
-    ax = np.abs(x)
-    lo, hi = np.quantile(ax, 0.2), np.quantile(ax, 0.95)
-    if not hi > lo:
+    y on [A, hinge], over a grid of ``n_knots`` between the ends of :func:`_knot_range` (every
+    knot with enough samples on both sides; not quantiles of |x|, which on a flight that mostly
+    flies other manoeuvres stop short of the larger amplitudes), then refined."""
+    rng = _knot_range(x)
+    if rng is None or not rng[1] > rng[0]:
         return None, np.inf
+    lo, hi = rng
+    ax = np.abs(x)
     _, yr, xtx_inv = ols(A, y)
 
     def sse(k):
@@ -71,6 +100,79 @@ def _profile_knot(A, x, y, n_knots):
     fv = np.array([sse(k) for k in fine])
     j = int(np.argmin(fv))
     return float(fine[j]), float(fv[j])
+
+
+def flown_levels(x, segments, dt: float, hold_s: float = HOLD_S) -> list[float]:
+    """The values of |x| at which ``x`` was held (plateaus of a control input): runs of at
+    least ``hold_s`` seconds whose sample-to-sample changes stay within the signal's noise
+    (4 sqrt(2) times :func:`._stats.diff_noise_std`, at least 1e-9 of max |x|); each run's median
+    |x|, runs closer than 0.5% of max |x| merged. Empty for a channel that is never held."""
+    x = np.asarray(x, float)
+    top = float(np.max(np.abs(x))) if x.size else 0.0
+    if not top > 0:
+        return []
+    tol = max(4 * math.sqrt(2) * diff_noise_std(x, segments), 1e-9 * top)
+    w = max(3, int(round(hold_s / dt)))
+    levels = []
+    for a, b in segment_bounds(len(x), segments):
+        held = np.abs(np.diff(x[a:b])) <= tol
+        i = 0
+        while i < held.size:
+            if not held[i]:
+                i += 1
+                continue
+            j = i
+            while j < held.size and held[j]:
+                j += 1
+            if j - i + 1 >= w:
+                levels.append(float(np.median(np.abs(x[a + i:a + j + 1]))))
+            i = j
+    levels.sort()
+    merged = []
+    for v in levels:
+        if merged and v - merged[-1][-1] <= 0.005 * top:
+            merged[-1].append(v)
+        else:
+            merged.append([v])
+    return [float(np.median(g)) for g in merged]
+
+
+def knot_interval(A, x, y, segments, ar, levels, n_grid: int = 200, level: float = 0.95) -> dict:
+    """What the flight says about the knot of a break in ``x`` (added to the design ``A``).
+
+    The profile likelihood of the knot under the AR(p) error model ``ar`` (the break's own,
+    from :func:`._stats.ar_regression_bic`): y, A and the hinge at every knot of a grid over
+    :func:`_knot_range` (and at every flown level) filtered by 1 - sum a_i z^-i, SSE_w(k) of
+    the filtered least squares; the ``level`` interval is every k with
+    SSE_w(k) <= SSE_min (1 + chi2_1(level) / (n_w - p)) (its hull). Flown amplitudes only
+    bracket a knot: between two held levels the hinge changes only on the ramps, so the
+    interval is widened to the flown levels (``levels``, :func:`flown_levels`) on either side.
+    Returns {"best", "profile": [lo, hi], "between": [lower level, upper level] (None ends:
+    below the lowest or above the highest flown level), "level"}."""
+    rng = _knot_range(x)
+    ax = np.abs(np.asarray(x, float))
+    grid = np.unique(np.concatenate([np.linspace(rng[0], rng[1], n_grid),
+                                     [v for v in levels if rng[0] < v < rng[1]]]))
+    H = np.sign(x)[:, None] * np.maximum(ax[:, None] - grid[None, :], 0.0)
+    Z, _ = ar_filter(np.column_stack([y, A, H]), np.asarray(ar, float), segments)
+    yf, Af, Hf = Z[:, 0], Z[:, 1:1 + A.shape[1]], Z[:, 1 + A.shape[1]:]
+    _, r, xi = ols(Af, yf)
+    Hr = Hf - Af @ (xi @ (Af.T @ Hf))
+    hh = np.einsum("ij,ij->j", Hr, Hr)
+    ok = hh > 1e-12 * max(1.0, float(np.sum(np.asarray(x) ** 2)))
+    sse = np.full(grid.size, np.inf)
+    sse[ok] = float(r @ r) - (Hr[:, ok].T @ r) ** 2 / hh[ok]
+    i = int(np.argmin(sse))
+    dof = Z.shape[0] - A.shape[1] - 1
+    cut = sse[i] * (1.0 + float(scipy.stats.chi2.ppf(level, 1)) / dof)
+    inside = grid[sse <= cut]
+    lo, hi = float(inside.min()), float(inside.max())
+    tol = 1e-9 * max(1.0, float(ax.max()))
+    below = [v for v in levels if v <= lo + tol]
+    above = [v for v in levels if v >= hi - tol]
+    return {"best": float(grid[i]), "profile": [lo, hi],
+            "between": [below[-1] if below else None, above[0] if above else None],
+            "level": level}
 
 
 def candidate_forms(ci: str, cj: str) -> list[Term]:
@@ -102,58 +204,139 @@ def proposals(k: int, model_c: Sequence[Term], channels: Sequence[str],
     return props
 
 
-def _effective_n(r, segments):
-    g = autocovariance(r, segments, 1)
-    rho = float(np.clip(g[1] / g[0], 0.0, 0.999)) if g[0] > 0 else 0.0
-    return max(10.0, len(r) * (1 - rho) / (1 + rho))
-
-
 def _materialise(t: Term, A, data, y, n_knots):
-    """(term with its knot, column, ols sse) for a candidate form."""
+    """(term with its knot, column) for a candidate form; None when unusable."""
     if t.kind == "break":
         ch = t.factors[0][0]
-        k, sse = _profile_knot(A, data[ch], y, n_knots)
+        k, _ = _profile_knot(A, data[ch], y, n_knots)
         if k is None:
             return None
         t = term({ch: 1}, "break", {ch: k})
-        col = evaluate_term(t, data)
-        if gram_condition(np.column_stack([A, col])) > MAX_CONDITION:
-            return None
-        return t, col, sse
-    col = evaluate_term(t, data)
-    aug = np.column_stack([A, col])
-    if gram_condition(aug) > MAX_CONDITION:
+    col = np.asarray(evaluate_term(t, data), float)
+    if not np.all(np.isfinite(col)) or np.ptp(col) == 0:
         return None
-    th, r, _ = ols(aug, y)
-    return t, col, float(r @ r)
+    if gram_condition(np.column_stack([A, col])) > MAX_CONDITION:
+        return None
+    return t, col
 
 
-def _test_proposal(c, prop, terms, A, data, y, segments, n_eff, cfg, allforms):
-    """The proposal's best form by BIC, tested; None when no form is usable."""
-    forms = []
-    for f in prop.forms:
+def _channel_part(terms, theta, ch, u):
+    """The model's part in channel ``ch`` alone at values ``u``: the constant and every term
+    whose only channel is ``ch``."""
+    out = np.zeros_like(u)
+    for t, v in zip(terms, theta):
+        if t.is_constant:
+            out = out + v
+        elif set(t.channels) == {ch}:
+            out = out + v * evaluate_term(t, {ch: u})
+    return out
+
+
+def _separating_amplitude(terms, A, y, best, other, ch, data, levels):
+    """Where the best form and the runner-up of a pair (x, x), each fitted with the model by
+    least squares, differ most within the flown range of x: {"amplitude": |x|, "difference":
+    in the coefficient, "noise_sd": residual sd of the best fit}. At the flown levels the two
+    agree (that is why the flight cannot tell them apart); the amplitude returned is what to
+    fly."""
+    x = np.asarray(data[ch], float)
+    top = float(np.max(np.abs(x)))
+    u = np.linspace(-top, top, 801)
+    parts, sd = [], None
+    for f in (best, other):
+        th, r, _ = ols(np.column_stack([A, f["col"]]), y)
+        parts.append(_channel_part(list(terms) + [f["term"]], th, ch, u))
+        sd = sd if sd is not None else float(np.sqrt(np.mean(r**2)))
+    d = parts[0] - parts[1]
+    # the fits share the flown levels: measure the difference against its mean there
+    if levels:
+        at = np.concatenate([np.interp(np.array(levels), u, d), np.interp(-np.array(levels), u, d)])
+        d = d - np.mean(at)
+    i = int(np.argmax(np.abs(d)))
+    return {"amplitude": float(abs(u[i])), "difference": float(abs(d[i])), "noise_sd": sd}
+
+
+def compare_forms(c, forms, terms, A, data, y, segments, dt, cfg) -> dict | None:
+    """The form of a proposal chosen among its candidate terms (a product, or for a channel
+    pair (x, x) the powers x^2, x^3 and a slope break) on equal footing: each form is fitted
+    with the model as a regression with AR(p) errors (p by BIC), and its BIC counts every
+    parameter, the knot of a break included, on the innovations of the same samples
+    (:func:`._stats.ar_regression_bic`). The lowest BIC wins; the report keeps every form's
+    score, the runner-up and the margin, and whether the margin decides (>=
+    :data:`FORM_DECISIVE`). For a break: the knot's interval (:func:`knot_interval`). Where the
+    margin does not decide between a power and a break: the amplitude that would separate
+    them (:func:`_separating_amplitude`). None when no form is usable."""
+    scored = []
+    for f in forms:
         if f in terms:
             continue
         m = _materialise(f, A, data, y, cfg.n_knots)
-        if m is None or not np.all(np.isfinite(m[1])) or np.ptp(m[1]) == 0:
+        if m is None:
             continue
-        k_extra = 2 if m[0].kind == "break" else 1
-        bic = n_eff * math.log(max(m[2], 1e-300)) + k_extra * math.log(n_eff)
-        forms.append((bic, m))
-        allforms.append(m)
-    if not forms:
+        t, col = m
+        crit = ar_regression_bic(np.column_stack([A, col]), y, segments, max_order=cfg.ar_order,
+                                 extra_parameters=1 if t.kind == "break" else 0)
+        scored.append({"term": t, "col": col, "crit": crit})
+    if not scored:
         return None
-    forms.sort(key=lambda z: z[0])
-    tt, col, _ = forms[0][1]
+    scored.sort(key=lambda z: z["crit"]["bic"])
+    best = scored[0]
+    b0 = best["crit"]["bic"]
+    scores = [{"name": term_name(c, z["term"]), "bic": z["crit"]["bic"],
+               "delta_bic": z["crit"]["bic"] - b0, "ar_order": int(len(z["crit"]["ar"])),
+               "parameters": z["crit"]["k"],
+               **({"knot": z["term"].knot_dict} if z["term"].kind == "break" else {})}
+              for z in scored]
+    form = {"criterion": FORM_CRITERION, "scores": scores, "runner_up": None,
+            "delta_bic": None, "decided": True}
+    if len(scored) > 1:
+        form["runner_up"] = scores[1]["name"]
+        form["delta_bic"] = scores[1]["delta_bic"]
+        form["decided"] = bool(scores[1]["delta_bic"] >= FORM_DECISIVE)
+    chans = set(best["term"].channels)
+    if len(chans) == 1:
+        ch = next(iter(chans))
+        levels = flown_levels(data[ch], segments, dt)
+        form["levels"] = levels
+        if best["term"].kind == "break":
+            ki = knot_interval(A, data[ch], y, segments, best["crit"]["ar"], levels)
+            form["knot"] = ki
+            # the knot named is the best of the likelihood profile (the least-squares profile
+            # only seeded the AR model): the term, its column and score follow it
+            t = term({ch: 1}, "break", {ch: ki["best"]})
+            col = np.asarray(evaluate_term(t, data), float)
+            if gram_condition(np.column_stack([A, col])) <= MAX_CONDITION:
+                best["term"], best["col"] = t, col
+                scores[0]["knot"] = t.knot_dict
+        if not form["decided"]:
+            form["separate_at"] = _separating_amplitude(terms, A, y, best, scored[1], ch, data,
+                                                        levels)
+    return {"best": best, "others": scored[1:], "form": form}
+
+
+#: how the form of a pair is chosen (recorded in the report)
+FORM_CRITERION = ("BIC of the model with the form as a regression with AR(p) errors (p by BIC), "
+                  "every parameter counted (the knot of a break too), on the innovations of the "
+                  "same samples for every form; decided when the runner-up's BIC is higher by "
+                  f">= {FORM_DECISIVE:g}")
+
+
+def _test_proposal(c, prop, terms, A, data, y, segments, cfg, dt, allforms):
+    """The proposal's best form (:func:`compare_forms`), tested; None when no form is usable."""
+    cmp = compare_forms(c, prop.forms, terms, A, data, y, segments, dt, cfg)
+    if cmp is None:
+        return None
+    for z in [cmp["best"]] + cmp["others"]:
+        allforms.append((z["term"], z["col"], z["crit"]["bic"]))
+    tt, col = cmp["best"]["term"], cmp["best"]["col"]
     aug = np.column_stack([A, col])
-    if gram_condition(aug) > MAX_CONDITION:
-        return None
     res = term_test(A, col, y, segments, max_order=cfg.ar_order)
     th_w, r_w, xi = ols(aug, y)
     se_w = math.sqrt(float(r_w @ r_w) / (len(y) - aug.shape[1]) * xi[-1, -1])
     return {"prop": prop, "term": tt, "col": col, "test": res,
             "t_white": float(th_w[-1] / se_w) if se_w > 0 else math.inf,
-            "ols_estimate": float(th_w[-1]), "forms": [term_name(c, f[1][0]) for f in forms]}
+            "ols_estimate": float(th_w[-1]), "form": cmp["form"],
+            "form_terms": {z["term"] for z in cmp["others"]},
+            "forms": [s["name"] for s in cmp["form"]["scores"]]}
 
 
 def select_terms(c: str, model_c: Sequence[Term], data: Mapping[str, np.ndarray],
@@ -173,10 +356,8 @@ def select_terms(c: str, model_c: Sequence[Term], data: Mapping[str, np.ndarray]
         if not remaining:
             break
         A = design_matrix(terms, data)
-        _, r0, _ = ols(A, y)
-        n_eff = _effective_n(r0, segments)
         allforms = []
-        tested = [z for z in (_test_proposal(c, p, terms, A, data, y, segments, n_eff, cfg,
+        tested = [z for z in (_test_proposal(c, p, terms, A, data, y, segments, cfg, dt,
                                              allforms) for p in remaining) if z is not None]
         if not tested:
             break
@@ -186,7 +367,8 @@ def select_terms(c: str, model_c: Sequence[Term], data: Mapping[str, np.ndarray]
         for cand in tested:
             row = {"coefficient": c, "name": term_name(c, cand["term"]),
                    "pair": list(cand["prop"].pair), "score": cand["prop"].score,
-                   "forms_compared": cand["forms"], "t": cand["test"]["t"],
+                   "forms_compared": cand["forms"],
+                   "form_scores": cand["form"]["scores"], "t": cand["test"]["t"],
                    "t_white": cand["t_white"], "ar_order": cand["test"]["ar_order"],
                    "hac_lag": cand["test"]["lag"], "threshold": threshold, "accepted": False}
             # least squares and prewhitened GLS are both consistent when the term is right:
@@ -205,15 +387,20 @@ def select_terms(c: str, model_c: Sequence[Term], data: Mapping[str, np.ndarray]
             break
         terms.append(chosen["term"])
         found.append(Found(c, chosen["term"], chosen["prop"], chosen["test"], chosen["t_white"],
-                           _aliases(c, A, chosen, allforms)))
+                           _aliases(c, A, chosen, [f for f in allforms
+                                                   if f[0] not in chosen["form_terms"]]),
+                           chosen["form"]))
         remaining = [p for p in remaining if p is not chosen["prop"]]
     return terms, found, rows
 
 
 def _aliases(c, A, chosen, allforms):
-    """Other candidate forms that the flight cannot tell apart from the chosen term
+    """Other candidate terms that the flight cannot tell apart from the chosen term
     (``chosen``: {"term", "col"}): [(name, correlation)] of their columns, both with the
-    model's terms projected out."""
+    model's terms projected out. The other forms of the chosen term's own pair are not passed
+    here: :func:`compare_forms` weighed them by likelihood, and reports a form it cannot tell
+    apart (a correlation near 1 between a power and a break can still hide a difference of
+    many noise standard deviations)."""
     _, rc, xi = ols(A, chosen["col"])
     out = []
     for t, col, _ in allforms:

@@ -47,6 +47,7 @@ __all__ = [
     "andrews_lag",
     "hac_covariance",
     "prewhitened_fit",
+    "ar_regression_bic",
     "term_test",
     "hv_block_cv",
     "windowed_mean",
@@ -223,6 +224,32 @@ def prewhitened_fit(A: np.ndarray, y: np.ndarray, segments=None, *, max_order: i
         cov = xtx_inv * sse / (nf - k)
     return {"theta": theta, "cov": cov, "std_error": np.sqrt(np.diag(cov)), "ar": a, "lag": lag,
             "sse_white": sse, "n": nf, "residuals": v}
+
+
+def ar_regression_bic(A: np.ndarray, y: np.ndarray, segments=None, *, max_order: int = 8,
+                      extra_parameters: int = 0) -> dict:
+    """BIC of the regression ``y ~ A`` with AR(p) errors: the Gaussian log-likelihood of the
+    innovations, conditional on the first ``max_order`` samples of every segment.
+
+    The regression and its AR(p) error model are those of :func:`prewhitened_fit` (p by BIC,
+    p <= ``max_order``); the innovations e = (1 - sum_i a_i z^-i)(y - A theta) are counted on
+    the same samples for every design (the first ``max_order`` of each segment dropped, whatever
+    p), so that the BIC of designs with different columns, or different AR orders, compare on
+    equal footing: BIC = n_w ln(SSE_w / n_w) + k ln n_w with n_w the samples counted and
+    k = columns of A + p + ``extra_parameters`` (e.g. 1 for a knot found by profiling). The
+    innovations of a correct AR model are independent, so n_w is the sample size the penalty
+    needs; with coloured residuals, the plain n (or an effective n from a residual that still
+    holds the missing effect) is not. Returns bic, sse_w, n_w, k, ar, theta.
+    """
+    fit = prewhitened_fit(A, y, segments, max_order=max_order, hac=False)
+    a = np.concatenate([fit["ar"], np.zeros(max(0, max_order - len(fit["ar"])))])
+    Z, _ = ar_filter(np.column_stack([y, A]), a, segments)
+    e = Z[:, 0] - Z[:, 1:] @ fit["theta"]
+    n_w = e.shape[0]
+    sse = float(e @ e)
+    k = A.shape[1] + len(fit["ar"]) + int(extra_parameters)
+    bic = n_w * math.log(max(sse / n_w, 1e-300)) + k * math.log(n_w)
+    return {"bic": bic, "sse_w": sse, "n_w": n_w, "k": k, "ar": fit["ar"], "theta": fit["theta"]}
 
 
 def _filtered_segments(n, segments, p):

@@ -28,7 +28,8 @@ import numpy as np
 
 from .._errors import AeroderivError
 
-__all__ = ["EFFECTS", "suite_manoeuvres", "suite_flight", "add_noise", "NOISE_CONDITIONS"]
+__all__ = ["EFFECTS", "suite_manoeuvres", "suite_flight", "add_noise", "NOISE_CONDITIONS",
+           "FORM_EFFECTS", "FORM_NOISE", "form_manoeuvres", "form_flight"]
 
 _D = math.pi / 180
 
@@ -123,3 +124,79 @@ def add_noise(flight, fraction: float, tau: float, seed: int = 0,
     from ..sim import add_coefficient_noise
 
     return add_coefficient_noise(flight, fraction, seed=seed, tau=tau, names=names)
+
+
+# --- the form grid: power or break of a control flown at three amplitudes -------------------
+
+_CL_DA = -0.1928  # the twin's aileron effectiveness Cl_da (Table 2, EEM)
+
+
+def _break(knot_deg, change):
+    """Cl_da changes by ``change`` (a fraction of its magnitude) beyond |da| = knot_deg."""
+    return {"coefficient": "Cl", "kind": "break", "factors": {"da": 1},
+            "knot": {"da": knot_deg * _D}, "value": _CL_DA * change,
+            "what": f"aileron effectiveness {100 * change:+.0f}% beyond {knot_deg:g} deg"}
+
+
+#: name -> hidden term of the form grid; every one is a term of da in Cl, flown at |da| = 4, 7
+#: and 10 deg from trim (trim da = 0.27 deg) by :func:`form_manoeuvres`
+FORM_EFFECTS = {
+    "break 2.5 deg -50%": _break(2.5, -0.5),   # below the smallest amplitude
+    "break 4.5 deg -80%": _break(4.5, -0.8),   # near the smallest amplitude
+    "break 5.7 deg -60%": _break(5.7, -0.6),   # between amplitudes (the reported case)
+    "break 5.7 deg -30%": _break(5.7, -0.3),
+    "break 5.0 deg +40%": _break(5.0, 0.4),    # an increase
+    "break 6.8 deg -80%": _break(6.8, -0.8),   # near an amplitude
+    "break 8.5 deg -60%": _break(8.5, -0.6),   # beyond the largest but one
+    "break 8.5 deg -30%": _break(8.5, -0.3),
+    "cube -1.5": {"coefficient": "Cl", "kind": "term", "factors": {"da": 3}, "value": -1.5,
+                  "what": "a smooth fall of the aileron effectiveness"},
+    "cube +3": {"coefficient": "Cl", "kind": "term", "factors": {"da": 3}, "value": 3.0,
+                "what": "a smooth rise of the aileron effectiveness"},
+    "square +0.1": {"coefficient": "Cl", "kind": "term", "factors": {"da": 2}, "value": 0.1,
+                    "what": "an asymmetric aileron"},
+    "square -0.3": {"coefficient": "Cl", "kind": "term", "factors": {"da": 2}, "value": -0.3,
+                    "what": "an asymmetric aileron"},
+}
+
+#: (fraction of each coefficient's std, low-pass time constant s) of the form grid
+FORM_NOISE = ((0.05, 0.0), (0.05, 0.5))
+
+
+def form_manoeuvres(dt: float = 0.04) -> tuple:
+    """The form grid's flight (and the reported case's): elevator 3-2-1-1s and rudder doublets
+    throughout (three of each, 25 s), and in the middle one bank-to-bank series at 4, 7 and
+    10 deg (:func:`aeroderiv_jax.sim._manoeuvres.bank_to_bank_series`): 4627 samples, 7
+    segments, |da| >= 5.7 deg on 4% of them (so the 95% quantile of |da| is 4.3 deg)."""
+    from ..sim import multistep_3211, rudder_doublet
+    from ..sim._manoeuvres import bank_to_bank_series
+
+    segs = []
+    t0 = 0.0
+    for k, (de, dr) in enumerate(((-2.3, -3.5), (2.0, 5.0), (-1.5, -4.0))):
+        segs.append(multistep_3211(dt=dt, t0=t0, duration=25.0, amplitude=de * _D))
+        t0 = float(segs[-1].t[-1]) + 10.0
+        if k == 1:
+            segs.append(bank_to_bank_series((4 * _D, 7 * _D, 10 * _D), dt=dt, t0=t0))
+            t0 = float(segs[-1].t[-1]) + 10.0
+        segs.append(rudder_doublet(dt=dt, t0=t0, duration=25.0, amplitude=dr * _D))
+        t0 = float(segs[-1].t[-1]) + 10.0
+    return tuple(segs)
+
+
+def form_flight(effect: str | None, *, structure: str | None = None):
+    """A noise-free flight of :func:`form_manoeuvres` with the hidden ``effect`` (a key of
+    :data:`FORM_EFFECTS`, or None for the clean control: the term of ``structure``, default
+    the first, at value 0)."""
+    from ..sim import simulate_flight
+
+    if effect is not None and effect not in FORM_EFFECTS:
+        raise AeroderivError(f"unknown form effect {effect!r} (choose from {', '.join(FORM_EFFECTS)})")
+    key = effect or structure or next(iter(FORM_EFFECTS))
+    spec = {k: v for k, v in FORM_EFFECTS[key].items() if k != "what"}
+    if effect is None:
+        spec["value"] = 0.0
+    f = simulate_flight(noise=None, manoeuvres=form_manoeuvres(), extra_terms=[spec],
+                        name=f"form-{(effect or 'clean').replace(' ', '_')}")
+    f.meta["hidden_effect"] = effect
+    return f

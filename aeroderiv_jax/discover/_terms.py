@@ -101,11 +101,37 @@ def _derivative_phrase(coefficient: str, ch: str) -> str:
     return f"{what} {key}" if what else f"the derivative {key}"
 
 
-def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | None = None) -> str:
+def _knot_phrase(ch: str, k: float, interval: Mapping | None, angle: bool) -> str:
+    """``|da| = 5.70 deg``, or with an interval (:func:`._select.knot_interval`) where the
+    flown levels bracket the knot: ``a knot between |da| = 4.27 and 6.73 deg (...)``."""
+    def v(x):
+        return f"{math.degrees(x):.2f}" if angle else f"{x:.4g}"
+
+    unit = " deg" if angle else ""
+    if not interval:
+        return f"|{ch}| = {v(k)}{unit}"
+    lo, hi = interval["between"]
+    plo, phi = interval["profile"]
+    if lo is not None and hi is not None:
+        where = f"a knot between the flown levels |{ch}| = {v(lo)} and {v(hi)}{unit}"
+    elif lo is not None:
+        where = f"a knot above the largest flown level |{ch}| = {v(lo)}{unit}"
+    elif hi is not None:
+        where = f"a knot below the smallest flown level |{ch}| = {v(hi)}{unit}"
+    else:
+        where = f"a knot between |{ch}| = {v(plo)} and {v(phi)}{unit}"
+    pct = round(100 * interval.get("level", 0.95))
+    return (f"{where} (best fit {v(k)}{unit}; profile-likelihood {pct}% interval "
+            f"{v(plo)}-{v(phi)}{unit})")
+
+
+def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | None = None,
+                  knot_interval: Mapping | None = None) -> str:
     """A plain sentence for a term: what changes with what, and by how much.
 
     ``base`` maps the names of the model's other terms to their estimates (used to state a
-    break as "from ... to ...").
+    break as "from ... to ..."); ``knot_interval`` (a break's, from
+    :func:`._select.knot_interval`) states the knot as the interval the flight allows.
     """
     name = term_name(coefficient, t)
     base = dict(base or {})
@@ -117,11 +143,10 @@ def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | No
         k = t.knot_dict[ch]
         lin = base.get(f"{coefficient}_{short_channel(ch)}")
         unit = "deg" if ch in ("alpha", "beta", "da", "de", "dr") else ""
-        kstr = f"{math.degrees(k):.2f} deg" if unit else f"{k:.4g}"
         change = "rises" if (lin is not None and abs(lin + estimate) > abs(lin)) else "falls"
         per = "per rad" if unit else "per unit"
         s = (f"{name}: {_derivative_phrase(coefficient, ch)} changes by {estimate:+.4g} {per} "
-             f"beyond |{ch}| = {kstr}")
+             f"beyond {_knot_phrase(ch, k, knot_interval, bool(unit))}")
         if lin is not None and lin != 0:
             pct = 100 * (abs(lin + estimate) - abs(lin)) / abs(lin)
             s += f" (it {change} from {lin:.4g} to {lin + estimate:.4g}, {pct:+.0f}% in magnitude)"

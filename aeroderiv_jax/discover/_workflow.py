@@ -39,7 +39,7 @@ from ..flight import FlightData
 from ..sim._terms import Term
 from ._records import (Baseline, Disagreement, DiscoverConfig, DiscoverResult, Fit, Naming, Refit,
                        Simulation)
-from ._select import check_rank, proposals, select_terms
+from ._select import FORM_DECISIVE, check_rank, proposals, select_terms
 from ._simulate import STATES, simulate_model
 from ._stats import andrews_lag, diff_noise_std, excess_windows, hac_covariance, ols
 from ._terms import Model, design_matrix, linear_baseline, term_name, term_sentence
@@ -136,12 +136,47 @@ def name_effects(flight: FlightData, baseline: Baseline, channels: Sequence[str]
 # --- 3. the gap ---------------------------------------------------------------------------
 
 
+def _fmt_amp(ch, x):
+    return f"{math.degrees(x):.2f} deg" if ch in ("alpha", "beta", "da", "de", "dr") else f"{x:.4g}"
+
+
+def _form_sentence(c, tt, form) -> str:
+    """Why this form won (the runner-up and its score), and where the flight cannot decide,
+    which amplitudes would."""
+    scores = form.get("scores") or []
+    if len(scores) < 2:
+        return ""
+    others = ", ".join(f"{z['name']} ({z['delta_bic']:+.1f})" for z in scores[1:])
+    s = f" Form: BIC lower than {others}"
+    if form["decided"]:
+        return s + "."
+    ru = scores[1]
+    ch = tt.channels[0]
+    alt = ru["name"] + (f" with its knot at |{ch}| = {_fmt_amp(ch, ru['knot'][ch])}"
+                        if "knot" in ru else "")
+    s += (f"; but at the flown amplitudes it cannot be told apart from {alt} (BIC higher by "
+          f"only {ru['delta_bic']:.1f}, below {FORM_DECISIVE:g}; {term_name(c, tt)} is kept as "
+          "the one with fewer parameters" if ru["parameters"] > scores[0]["parameters"] else
+          f"; but at the flown amplitudes it cannot be told apart from {alt} (BIC higher by "
+          f"only {ru['delta_bic']:.1f}, below {FORM_DECISIVE:g}")
+    sep = form.get("separate_at")
+    if sep:
+        s += (f"): fly |{ch}| near {_fmt_amp(ch, sep['amplitude'])}, where the two differ by "
+              f"{sep['difference']:.2g} in {c} ({sep['difference'] / sep['noise_sd']:.1f} noise sd "
+              "per sample)")
+    else:
+        s += ")"
+    return s + "."
+
+
 def _effect_row(found, fit: Fit, threshold: float) -> dict:
     c, tt = found.coefficient, found.term
     k = fit.model[c].index(tt)
     base = {term_name(c, u): float(v) for u, v in zip(fit.model[c], fit.theta[c]) if u != tt}
     est = float(fit.theta[c][k])
-    sentence = term_sentence(c, tt, est, base)
+    form = found.form or {}
+    sentence = term_sentence(c, tt, est, base, form.get("knot"))
+    sentence += _form_sentence(c, tt, form)
     if found.aliases:
         same = all(a["channels"] == sorted(tt.channels) for a in found.aliases)
         advice = (f"fly {' and '.join(tt.channels)} at more amplitudes" if same else
@@ -153,6 +188,7 @@ def _effect_row(found, fit: Fit, threshold: float) -> dict:
         "coefficient": c, "kind": tt.kind, "factors": d["factors"], "knot": d.get("knot"),
         "name": term_name(c, tt), "sentence": sentence, "estimate": est,
         "aliases": found.aliases, "std_error": float(fit.std_errors[c][k]),
+        "form": form or None, "knot_interval": form.get("knot"),
         "statistic": {"t": float(found.test["t"]), "threshold": threshold,
                       "t_white": float(found.t_white), "ar_order": found.test["ar_order"],
                       "hac_lag": found.test["lag"], "pair": list(found.proposal.pair),

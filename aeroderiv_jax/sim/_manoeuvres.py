@@ -36,6 +36,7 @@ __all__ = [
     "multistep",
     "multistep_3211",
     "bank_to_bank",
+    "bank_to_bank_series",
     "rudder_doublet",
     "paper_sequence",
     "MANOEUVRES",
@@ -127,6 +128,42 @@ def bank_to_bank(*, amplitude: float = np.deg2rad(11.0), unit: float = 1.15, sta
     to the other and back)."""
     return multistep((1, 2, 1), channel="da", amplitude=amplitude, unit=unit, start=start,
                      rise=rise, duration=duration, dt=dt, t0=t0, name="ail")
+
+
+def bank_to_bank_series(amplitudes: Sequence[float] = tuple(np.deg2rad((4.0, 7.0, 10.0))), *,
+                        unit: float = 1.15, start: float = 3.0, pause: float = 6.0,
+                        rise: float = 0.2, duration: float | None = None, dt: float = 0.04,
+                        t0: float = 0.0, channel: str = "da", name: str = "ail_series"
+                        ) -> Manoeuvre:
+    """Bank-to-bank inputs at several amplitudes in one segment: for each amplitude A in turn,
+    +A for one unit, -A for two, +A for one, then ``pause`` s at trim before the next.
+
+    A power or a slope break of a control can only be told from its linear term where the
+    control is held at several amplitudes (at one amplitude da^3 is, plateau by plateau, a
+    multiple of da); each amplitude here gives plateaus of 4 units in all (2 at +A, 2 at -A).
+    ``duration`` defaults to the inputs plus one more ``pause``.
+    """
+    if channel not in _CONTROL_INDEX:
+        raise AeroderivError(f"manoeuvre channel {channel!r} must be one of da, de, dr")
+    amps = [float(a) for a in amplitudes]
+    if not amps or not all(np.isfinite(a) and a != 0 for a in amps):
+        raise AeroderivError(f"bank_to_bank_series: amplitudes must be finite and non-zero, "
+                             f"got {tuple(amplitudes)!r}")
+    if not (unit > 0 and pause >= 0 and start >= 0):
+        raise AeroderivError(f"bank_to_bank_series: unit must be > 0, pause and start >= 0, got "
+                             f"{unit!r}, {pause!r}, {start!r}")
+    switches, levels = [], []
+    s = start
+    for a in amps:
+        switches += [s, s + unit, s + 3 * unit, s + 4 * unit]
+        levels += [a, -a, a, 0.0]
+        s += 4 * unit + pause
+    if duration is None:
+        duration = s
+    t = _time(duration, dt, t0)
+    controls = np.zeros((t.size, 3))
+    controls[:, _CONTROL_INDEX[channel]] = step_sequence(t - t0, switches, levels, rise)
+    return Manoeuvre(name, t, controls, np.zeros((t.size, 2)))
 
 
 def rudder_doublet(*, amplitude: float = np.deg2rad(-3.5), width: float = 0.95, gap: float = 0.5,
