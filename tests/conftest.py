@@ -16,6 +16,18 @@ if os.environ.get("AERODERIV_TEST_MAX_ISA"):
         [os.environ.get("XLA_FLAGS", ""), f"--xla_cpu_max_isa={os.environ['AERODERIV_TEST_MAX_ISA']}"]
     ).strip()
 
+# the command line keeps compiled programs in a persistent cache (cli._enable_compile_cache);
+# the tests give it a folder of their own for the session, shared by the CLI subprocesses they
+# start (so that a program one of them compiled is not compiled again), never the user's cache
+if "AERODERIV_CACHE_DIR" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    _cache = tempfile.mkdtemp(prefix="aeroderiv-test-xla-")
+    os.environ["AERODERIV_CACHE_DIR"] = _cache
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)

@@ -1,4 +1,8 @@
-"""The fit, derive and reproduce commands run as a user runs them (subprocess), good and bad input.
+"""The fit, derive and reproduce commands run as a user runs them, good and bad input.
+
+In-process through ``tests/_cli.run_cli`` (the same ``main`` a process runs, outputs captured);
+one test runs a real process to check that the exit codes and the one-line errors are the
+process's own.
 
 Small sizes: two seeds, a few dozen iterations; the numbers are checked against the library
 called in-process on the same files (and against the simulator's truth where it is meaningful).
@@ -11,8 +15,14 @@ import sys
 import numpy as np
 import pytest
 
+from _cli import run_cli
+
 
 def aeroderiv(*args, cwd=None):
+    return run_cli(*args, cwd=cwd)
+
+
+def process(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "aeroderiv_jax", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd, timeout=900)
 
@@ -30,7 +40,7 @@ def _one_line_error(r, *words):
 def flight_csv(tmp_path_factory):
     d = tmp_path_factory.mktemp("flight")
     path = d / "flight.csv"
-    r = aeroderiv("simulate", "-o", path, "--seed", 3, "--noise", "none", "--manoeuvres", "ail,rud")
+    r = process("simulate", "-o", path, "--seed", 3, "--noise", "none", "--manoeuvres", "ail,rud")
     assert r.returncode == 0, r.stderr
     return path
 
@@ -105,7 +115,16 @@ def test_derive_warns_outside_training_range(tmp_path, flight_csv):
     assert mask.sum() == 2 and mask[3, 0] and mask[7, 4]
 
 
-@pytest.mark.slow
+def test_a_real_process_keeps_the_contract(tmp_path, flight_csv):
+    # (the fixture's `simulate` ran as a process and exited 0) bad input: exit 2, one line, no
+    # traceback, no output folder, from the process itself
+    r = process("fit", flight_csv, "--inputs", "beta,nosuch", "--iterations", 2, "-o", tmp_path / "o")
+    _one_line_error(r, "nosuch")
+    assert not (tmp_path / "o").exists()
+    r = process("fit", flight_csv, "--no-such-option", "-o", tmp_path / "o3")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "--no-such-option" in r.stderr
+
+
 def test_bad_input_is_one_line(tmp_path, flight_csv):
     r = aeroderiv("fit", tmp_path / "missing.csv", "-o", tmp_path / "o")
     _one_line_error(r, "missing.csv")

@@ -16,6 +16,7 @@ from aeroderiv_jax.derivs import (
     default_steps,
     delta_method,
     derivative_keys,
+    derivative_history,
     derivative_rms_history,
     method_tables,
     pdm,
@@ -207,6 +208,14 @@ def test_derivative_rms_history_from_kept_iterates(data, layout):
     np.testing.assert_allclose(rs[:, 0], rms, rtol=RTOL)
     with pytest.raises(AeroderivError, match="iterations"):
         derivative_rms_history(base, base.params, X)
+    # the mean beside the RMS, from the same one-iterate-at-a-time pass
+    avg, rms2 = (np.asarray(a) for a in derivative_history(base, seeds, X, iter_axis=1))
+    np.testing.assert_array_equal(rms2, rs)
+    for t, p in enumerate(iterates):
+        for s, f in enumerate((1.0, 2.0)):
+            q = jax.tree_util.tree_map(lambda w: f * w, p)
+            D = np.asarray(pdm(base.replace(params=q), X))
+            np.testing.assert_allclose(avg[t, s], np.mean(D, axis=0), rtol=RTOL, atol=1e-12)
 
 
 def parse_markdown(md):

@@ -81,7 +81,7 @@ def test_top_level_names():
     ("aeroderiv_jax.derivs", ["pdm", "pdm_hessian", "pdm_third", "pdm_seeds", "chain_rule_jacobian",
                               "check_chain_rule", "delta_method", "zero_method", "modified_delta_method",
                               "avg_rstd", "constants", "reconstruct", "results_table", "method_tables",
-                              "derivative_rms_history"]),
+                              "derivative_rms_history", "derivative_history"]),
     ("aeroderiv_jax.nn", ["Model", "Scaling", "forward", "forward_batch", "init_network", "init_stack",
                           "activation", "activation_derivative", "scale", "unscale", "fit_scaling"]),
     ("aeroderiv_jax.flight", ["FlightData", "read_csv", "write_csv", "read_attas", "read_hfb320",

@@ -27,6 +27,12 @@ def build_parser() -> argparse.ArgumentParser:
         "(the neural partial differential method) and the equation-error baseline.",
     )
     parser.add_argument("--version", action="version", version=f"aeroderiv_jax {__version__}")
+    parser.add_argument(
+        "--no-compile-cache", action="store_true",
+        help="do not use the persistent compilation cache (by default compiled programs are kept "
+        "in $AERODERIV_CACHE_DIR, else $XDG_CACHE_HOME/aeroderiv_jax/xla, else "
+        "~/.cache/aeroderiv_jax/xla, so that a second run compiles nothing; "
+        "AERODERIV_COMPILE_CACHE=0 does the same as this flag)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMANDS:
         try:
@@ -37,6 +43,41 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         mod.register(sub)
     return parser
+
+
+def compile_cache_dir() -> str | None:
+    """The persistent compilation cache's folder for the command line, or None when it is off
+    (``AERODERIV_COMPILE_CACHE=0``/``off``/``no``/``false``)."""
+    import os
+
+    if os.environ.get("AERODERIV_COMPILE_CACHE", "1").strip().lower() in ("0", "off", "no", "false"):
+        return None
+    d = os.environ.get("AERODERIV_CACHE_DIR")
+    if not d:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        d = os.path.join(base, "aeroderiv_jax", "xla")
+    return d
+
+
+def _enable_compile_cache(args) -> None:
+    """JAX's persistent compilation cache, on by default for the command line: every program is
+    kept (no minimum compile time), keyed by JAX on the program, the JAX version, the device and
+    the XLA flags. A folder that cannot be made leaves the cache off with one warning line."""
+    import os
+
+    d = None if getattr(args, "no_compile_cache", False) else compile_cache_dir()
+    if d is None:
+        return
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError as e:
+        print(f"aeroderiv: warning: compilation cache off ({d}: {e.strerror})", file=sys.stderr)
+        return
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", d)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def _enable_x64(args) -> None:
@@ -169,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args) -> int:
     try:
         _enable_x64(args)
+        _enable_compile_cache(args)
         with warnings.catch_warnings():
             # a warning is one line naming the command, not a source path and a code line
             warnings.showwarning = lambda message, *a, **k: print(

@@ -30,6 +30,7 @@ from ._stats import AvgRstd as AvgRstd
 from ._stats import avg_rstd as avg_rstd
 from ._stats import constants as constants
 from ._stats import derivative_keys as derivative_keys
+from ._stats import derivative_history as derivative_history
 from ._stats import derivative_rms_history as derivative_rms_history
 from ._stats import method_tables as method_tables
 from ._stats import reconstruct as reconstruct

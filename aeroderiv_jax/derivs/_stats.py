@@ -184,28 +184,38 @@ def derivative_rms_history(model: Model, snapshots, X, *, iter_axis: int = 0):
     Returns (iterations, n_out, n_in) - or (iterations, seeds, n_out, n_in) - with
     sqrt(mean_k D(k)^2) for each derivative.
     """
+    return derivative_history(model, snapshots, X, iter_axis=iter_axis)[1]
+
+
+def derivative_history(model: Model, snapshots, X, *, iter_axis: int = 0):
+    """Mean and RMS over the samples of every PDM derivative at every kept training iterate.
+
+    Same arguments as :func:`derivative_rms_history`; returns ``(avg, rms)``, each (iterations,
+    [seeds,] n_out, n_in). One kept iterate is evaluated at a time (``lax.map``), so the memory
+    is that of one PDM evaluation of all seeds, however many iterates were kept.
+    """
     snaps = jax.tree_util.tree_map(lambda w: jnp.moveaxis(jnp.asarray(w), iter_axis, 0), snapshots)
     extra = batch_ndim(model, snaps)
     if extra not in (1, 2):
         raise AeroderivError(
-            f"derivative_rms_history: snapshots' first weight matrix has shape {snaps[0].shape}; "
+            f"derivative_history: snapshots' first weight matrix has shape {snaps[0].shape}; "
             f"expected (iterations, [seeds,] ...) of a {model.layout!r} model"
         )
-    X = check_samples(model, X, "derivative_rms_history")
-    return _rms_history(model, snaps, X, extra == 2)
+    X = check_samples(model, X, "derivative_history")
+    return _history(model, snaps, X, extra == 2)
 
 
 @jax.jit
-def _rms_one(model: Model, X):
+def _avg_rms_one(model: Model, X):
     D = jax.vmap(_derivative_fn(model, 1))(X)
-    return jnp.sqrt(jnp.mean(D * D, axis=0))
+    return jnp.mean(D, axis=0), jnp.sqrt(jnp.mean(D * D, axis=0))
 
 
-def _rms_history(model, snaps, X, seeds):
+def _history(model, snaps, X, seeds):
     def at(params):
         if seeds:
-            return jax.vmap(lambda p: _rms_one(model.replace(params=p), X))(params)
-        return _rms_one(model.replace(params=params), X)
+            return jax.vmap(lambda p: _avg_rms_one(model.replace(params=p), X))(params)
+        return _avg_rms_one(model.replace(params=params), X)
 
     # one kept iterate at a time: memory stays that of one PDM evaluation
     return jax.lax.map(at, snaps)

@@ -14,7 +14,7 @@ import numpy as np
 from .._keys import lateral_keys
 from ..derivs import (
     constants,
-    derivative_rms_history,
+    derivative_history,
     method_tables,
     pdm_seeds,
     reconstruct_from_table,
@@ -126,9 +126,7 @@ def run_reproduction(
     recon_eem = np.asarray(reconstruct_from_table(table2["EEM"], X, inputs, outputs))
     snaps = fit.train.snapshots  # leaves (seeds, outputs, n_snap, ...)
     snaps = jax.tree_util.tree_map(lambda w: jnp.moveaxis(w, 2, 0), snaps)
-    rms_hist = np.asarray(derivative_rms_history(model, snaps, X))
-    avg_hist = np.asarray(jax.vmap(lambda p: jax.vmap(
-        lambda q: jnp.mean(_pdm_one(model, q, X), axis=0))(p))(snaps))
+    avg_hist, rms_hist = (np.asarray(a) for a in derivative_history(model, snaps, X))
 
     # --- the twin only: the same networks on the simulator's exact CG channels, which separates
     # the method's own error from that of the coefficient preprocessing
@@ -201,12 +199,6 @@ def run_reproduction(
         rms_iters=np.asarray(tr.snapshot_iters), rms_history=rms_hist, avg_history=avg_hist,
         train_info=train_info, timings=timings, model=model, truth=truth,
     )
-
-
-def _pdm_one(model, params, X):
-    from ..derivs import pdm
-
-    return pdm(model.replace(params=params), X)
 
 
 def _rstd_pattern(table: dict, inputs, outputs) -> dict:
