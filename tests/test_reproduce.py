@@ -3,7 +3,10 @@
 Two seeds of the paper's three 5-1-13-1 networks, 3000 SCG iterations (the default reading
 point), against the printed values: AVG within 0.5% for |value| >= 0.04 (PDM and delta), PDM RSTD
 within 0.1 point, for every seed; SCG below gradient descent at Table 1's checkpoints 1 and 500.
+Table 2's OEM column (output error beside PDM, delta and EEM): on the twin and on the real records.
 """
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -78,3 +81,81 @@ def test_the_chain_is_named_and_checked(tmp_path):
         ReproduceConfig(chain="smoothed")
     with pytest.raises(AeroderivError, match="noise_draws"):
         ReproduceConfig(noise_draws=3)
+
+
+def test_no_oem_option():
+    """--no-oem is an option of reproduce; without it the OEM column is on."""
+    from aeroderiv_jax.cli import build_parser
+
+    p = build_parser()
+    assert p.parse_args(["reproduce"]).no_oem is False
+    assert p.parse_args(["reproduce", "--no-oem"]).no_oem is True
+
+
+@pytest.fixture(scope="module")
+def twin_with_oem():
+    """A short reproduction on the twin with the OEM column (and one with the column switched off)."""
+    from aeroderiv_jax.reproduce import ReproduceConfig, reproduction_flights, run_reproduction
+
+    fl = reproduction_flights(None, noise_draws=0, log=lambda s: None)
+    cfg = ReproduceConfig(seeds=1, iterations=5, table1_iterations=0, joint=False, compare_seeds=0,
+                          noise_draws=0)
+    rep = run_reproduction(fl.flight, cfg, truth=fl.truth, oem_flight=fl.oem, log=lambda s: None)
+    off = run_reproduction(fl.flight, dataclasses.replace(cfg, oem=False), truth=fl.truth,
+                           oem_flight=fl.oem, log=lambda s: None)
+    return fl, rep, off
+
+
+@pytest.mark.slow
+def test_oem_column_on_the_twin(twin_with_oem, tmp_path):
+    """Table 2's OEM column: every lateral key with its estimate, bound and the bound's RSTD; the
+    fit's status and verdict; its seconds in the timings; the paper checks as without it; the
+    files carry it."""
+    import json
+
+    from aeroderiv_jax._keys import lateral_keys
+    from aeroderiv_jax.aircraft import ATTAS
+    from aeroderiv_jax.reproduce import paper_checks, write_reproduction
+
+    fl, rep, off = twin_with_oem
+    oem, fit = rep.table2["OEM"], rep.table2["OEM_fit"]
+    assert list(oem) == list(lateral_keys())
+    for k, e in oem.items():
+        assert e["crb"] > 0 and np.isfinite(e["avg"]) and e["crb_colored"] > 0, k
+        assert e["rstd_pct"] == pytest.approx(100 * e["crb"] / abs(e["avg"]), rel=1e-12)
+    assert fit["status"] == "CONVERGED" and fit["success"] is True and fit["verdict"].startswith("converged")
+    assert fit["segments"] == ["Ail (segment 1)", "Rud (segment 2)"]
+    assert rep.timings["oem_seconds"] >= fit["compile_seconds"] >= 0
+    # the OEM is a measurement: the paper checks are those of the run without it
+    assert "OEM" not in off.table2 and "oem_seconds" not in off.timings
+    assert paper_checks(rep, real=False) == paper_checks(dataclasses.replace(
+        rep, table2={k: v for k, v in rep.table2.items() if not k.startswith("OEM")}), real=False)
+    write_reproduction(rep, tmp_path, real=False, provenance={}, aircraft=ATTAS)
+    t2 = json.loads((tmp_path / "table2.json").read_text())
+    assert t2["OEM"]["Cl_p"]["avg"] == oem["Cl_p"]["avg"] and t2["OEM_fit"]["verdict"] == fit["verdict"]
+    md = (tmp_path / "table2.md").read_text()
+    assert "| OEM AVG | OEM RSTD % |" in md and "not an RSTD over samples" in md
+    report = (tmp_path / "report.md").read_text()
+    assert "## Output error (OEM)" in report and "oem_seconds" in report
+    assert "OEM error %" in report  # the OEM beside the others against the truth
+
+
+@pytest.mark.slow
+@pytest.mark.real_data
+def test_oem_column_on_real_data(attas_path):
+    """The OEM column on the paper's Ail1 and Rud1 records: a converged, good fit, all 18 keys
+    with positive bounds, fitted to the unsmoothed measured states."""
+    from aeroderiv_jax._keys import lateral_keys
+    from aeroderiv_jax.aircraft import ATTAS
+    from aeroderiv_jax.reproduce import oem_column, reproduction_flights
+
+    fl = reproduction_flights(attas_path, log=lambda s: None)
+    assert fl.oem.meta["oem_data"] == "measured states"
+    # beta is the noseboom's carried to the CG, not the chain's smoothed one
+    assert np.max(np.abs(fl.oem["beta"] - fl.flight["beta"])) > 0
+    assert np.array_equal(fl.oem["phi"], fl.flight["phi"])
+    table, fit = oem_column(fl.oem, ATTAS)
+    assert fit["status"] == "CONVERGED" and fit["success"] and fit["fit_quality"] == "good", fit["verdict"]
+    assert fit["segments"] == ["Ail (segment 1)", "Rud (segment 2)"] and fit["samples"] == 751 + 751
+    assert list(table) == list(lateral_keys())
+    assert all(e["crb"] > 0 and np.isfinite(e["avg"]) for e in table.values())

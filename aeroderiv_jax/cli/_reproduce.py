@@ -14,7 +14,8 @@ def register(sub):
         help="reproduce the paper's Table 1, Table 2 and Figs. 2-13",
         description="Train the paper's networks with SCG (and gradient descent for Table 1), read "
         "the derivatives off them (PDM, delta), run the equation-error method and write tables "
-        "(JSON, Markdown), figures (PNG), the model and a report. Without --attas it runs on the "
+        "(JSON, Markdown), figures (PNG), the model and a report; the output-error method "
+        "(lateral_6dof on the Ail and Rud manoeuvres) adds an OEM column beside. Without --attas it runs on the "
         "simulated ATTAS twin, generated now through the raw-sensor path, and compares with the "
         "known truth.",
     )
@@ -42,6 +43,9 @@ def register(sub):
     p.add_argument("--noise-draws", type=int, default=16,
                    help="twin only: other noise draws whose EEM scatter is the noise floor the "
                    "errors are read against (default 16, at least 8; 0 skips it)")
+    p.add_argument("--no-oem", action="store_true",
+                   help="skip Table 2's OEM column (the output-error method, lateral_6dof on the Ail "
+                   "and Rud manoeuvres, fitted to the measured states)")
     p.add_argument("-o", "--output", metavar="OUT", help=f"output directory (default ./{DEFAULT_OUT}, "
                    "or a fresh numbered one beside it if that is taken)")
     p.add_argument("--force", action="store_true", help="write into an existing, non-empty OUT")
@@ -89,18 +93,21 @@ def run(args) -> int:
     out = Path(args.output) if args.output else _fresh_default()
     out = prepare_output_dir(out, force=args.force)
     t0 = time.perf_counter()
-    fl = reproduction_flights(attas, chain=args.chain, sim_seed=args.sim_seed, noise_draws=args.noise_draws)
+    fl = reproduction_flights(attas, chain=args.chain, sim_seed=args.sim_seed, noise_draws=args.noise_draws,
+                              oem=not args.no_oem)
     config = ReproduceConfig(
         seeds=args.seeds, seed=args.seed, iterations=args.iterations,
         table1_iterations=args.table1_iterations, joint=not args.no_joint, chain=args.chain,
         compare_seeds=min(args.compare_seeds, args.seeds), noise_draws=0 if fl.real else args.noise_draws,
+        oem=not args.no_oem,
     )
     from ..train import _loop
 
     _loop.STOP_ON_INTERRUPT = True  # Ctrl-C ends the whole reproduction, not one of its runs
     try:
         rep = run_reproduction(fl.flight, config, truth=fl.truth, exact_flight=fl.exact,
-                               other_flight=fl.other, noise_floor=fl.noise_floor)
+                               other_flight=fl.other, noise_floor=fl.noise_floor, oem_flight=fl.oem,
+                               aircraft=ATTAS)
     finally:
         _loop.STOP_ON_INTERRUPT = False
     prov = provenance(config=config.to_dict() | {"attas": args.attas, "sim_seed": args.sim_seed},
@@ -118,6 +125,10 @@ def run(args) -> int:
     if not fl.real:  # the twin: each estimate against the truth, at a glance
         for (label, crit), (ok, n) in twin_check_counts(checks).items():
             print(f"  PDM ({label}): {ok}/{n} within {'1% of the truth' if crit == '1%' else '1% or the noise bound'}")
+    if "OEM_fit" in rep.table2:  # a measurement beside the paper's columns
+        fit = rep.table2["OEM_fit"]
+        print(f"  OEM (lateral_6dof, {' + '.join(fit['segments'])}): {fit['verdict']} "
+              f"[{rep.timings.get('oem_seconds', 0.0):.1f} s]")
     for line in outcome["lines"][1:]:  # and again where the output ends
         print(line)
     print(f"wrote {len(summary['files'])} files to {out}/ (report.md: every check)")

@@ -19,12 +19,16 @@ chains them. The choices, with the evidence behind each, are in the README:
   (``compare_seeds``), so the report shows what the choice of preprocessing moves;
 * on the twin, the scatter that the sensor noise alone causes: the EEM on ``noise_draws`` more
   noise draws of the same flight (:func:`twin_noise_floor`), against which each PDM error is
-  read.
+  read;
+* Table 2's OEM column beside (``config.oem``): the output-error method, ``lateral_6dof`` on the
+  Ail and Rud manoeuvres as two segments, fitted to the measured states
+  (:func:`measured_states_flight`, :func:`oem_column`); a measurement, read by no paper check.
 
 The modules, one job each: ``_config`` (the settings and the result record), ``_flights`` (the
 real records or the twin, in every form), ``_noise`` (the twin's noise floor and bound), ``_run``
 (the computation), ``_checks`` (the paper checks), ``_markdown`` (Table 1, Table 2, the report),
-``_figures`` (Figs. 2-13 and Table 1's picture), ``_write`` (the files).
+``_figures`` (Figs. 2-13 and Table 1's picture), ``_write`` (the files), ``_oem`` (the OEM
+column).
 """
 
 from ._config import CHAINS as CHAINS
@@ -40,6 +44,11 @@ from ._flights import twin_flights as twin_flights
 from ._noise import NOISE_FAMILY_ALPHA as NOISE_FAMILY_ALPHA
 from ._noise import noise_sigmas as noise_sigmas
 from ._noise import twin_noise_floor as twin_noise_floor
+from ._oem import OEM_SEGMENT_NAMES as OEM_SEGMENT_NAMES
+from ._oem import fit_lateral_6dof as fit_lateral_6dof
+from ._oem import measured_states_flight as measured_states_flight
+from ._oem import oem_column as oem_column
+from ._oem import oem_table as oem_table
 from ._run import run_reproduction as run_reproduction
 from ._checks import PAPER as PAPER
 from ._checks import paper_checks as paper_checks
@@ -69,6 +78,11 @@ __all__ = [
     "NOISE_FAMILY_ALPHA",
     "noise_sigmas",
     "twin_noise_floor",
+    "OEM_SEGMENT_NAMES",
+    "fit_lateral_6dof",
+    "measured_states_flight",
+    "oem_column",
+    "oem_table",
     "run_reproduction",
     "PAPER",
     "paper_checks",

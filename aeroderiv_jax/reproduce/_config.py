@@ -47,7 +47,9 @@ class ReproduceConfig:
     (0 skips them), gradient descent with ``gd_learning_rate`` and ``gd_momentum``; snapshots
     every ``keep_every`` iterations (Figs. 4-5); ``joint``: the joint 5-13-3 network beside;
     ``chain`` the preprocessing chain, the other one fitted with ``compare_seeds`` seeds;
-    ``noise_draws`` of the twin's noise floor (0 or at least :data:`MIN_NOISE_DRAWS`)."""
+    ``noise_draws`` of the twin's noise floor (0 or at least :data:`MIN_NOISE_DRAWS`); ``oem``:
+    Table 2's OEM column beside (``lateral_6dof`` on the Ail and Rud manoeuvres, when
+    :func:`run_reproduction` is given their measured states)."""
 
     seeds: int = 5
     seed: int = 0
@@ -60,6 +62,7 @@ class ReproduceConfig:
     chain: str = "paper"
     compare_seeds: int = 2
     noise_draws: int = 16
+    oem: bool = True
 
     def __post_init__(self):
         if self.chain not in CHAINS:

@@ -55,7 +55,9 @@ class ReproductionFlights:
     """What :func:`run_reproduction` is given: ``flight`` (through ``chain``), ``other`` (the same
     records through the other chain), on the twin its ``truth``, ``exact`` CG channels and
     ``noise_floor`` (:func:`twin_noise_floor`, or None); ``real``: the ATTAS records;
-    ``inputs``: the files read (none for the twin)."""
+    ``inputs``: the files read (none for the twin); ``oem``: the measured states the OEM column
+    is fitted to (:func:`~aeroderiv_jax.reproduce._oem.measured_states_flight`), None without
+    the OEM."""
 
     flight: FlightData
     other: FlightData
@@ -64,22 +66,30 @@ class ReproductionFlights:
     exact: FlightData | None = None
     noise_floor: dict | None = None
     inputs: list = dataclasses.field(default_factory=list)
+    oem: FlightData | None = None
 
 
 def reproduction_flights(attas: str | Path | None = None, *, chain: str = "paper", sim_seed: int = 0,
-                         noise_draws: int = 16, log: Callable[[str], None] = print) -> ReproductionFlights:
+                         noise_draws: int = 16, oem: bool = True,
+                         log: Callable[[str], None] = print) -> ReproductionFlights:
     """The real records in the folder ``attas`` (fAttasElv1.mat, fAttasAil1.mat, fAttasRud1.mat)
     through both chains or, without ``attas``, the twin of noise seed ``sim_seed`` and its noise
-    floor over ``noise_draws`` other draws (seeds ``sim_seed + 1`` on; 0 skips it)."""
+    floor over ``noise_draws`` other draws (seeds ``sim_seed + 1`` on; 0 skips it); with ``oem``
+    also the measured states of the same records for the OEM column."""
+    from ..aircraft import ATTAS
+    from ._oem import measured_states_flight
+
     if attas is not None:
         from ..flight import load_paper_flight
-        from ..flight._readers import PAPER_FILES, attas_dir
+        from ..flight._readers import PAPER_FILES, attas_dir, read_attas
 
         d = attas_dir(attas)
         log(f"reading the ATTAS records in {d} ({chain} preprocessing chain)")
-        return ReproductionFlights(flight=load_paper_flight(d, chain=chain),
-                                   other=load_paper_flight(d, chain=other_chain(chain)), real=True,
-                                   inputs=[d / f for f in PAPER_FILES])
+        flight = load_paper_flight(d, chain=chain)
+        oem_flight = (measured_states_flight(read_attas([d / f for f in PAPER_FILES]), flight, ATTAS)
+                      if oem else None)
+        return ReproductionFlights(flight=flight, other=load_paper_flight(d, chain=other_chain(chain)),
+                                   real=True, inputs=[d / f for f in PAPER_FILES], oem=oem_flight)
     log(f"simulating the ATTAS twin (seed {sim_seed}) through the raw-sensor path ({chain} preprocessing chain)")
     tw = twin_flights(sim_seed, chain=chain)
     floor = None
@@ -87,4 +97,5 @@ def reproduction_flights(attas: str | Path | None = None, *, chain: str = "paper
         log(f"noise floor: the EEM on {noise_draws} other noise draws of the twin")
         floor = twin_noise_floor(noise_draws, first_seed=sim_seed + 1)
     return ReproductionFlights(flight=tw["flight"], other=tw["other"], real=False, truth=tw["truth"],
-                               exact=tw["exact"], noise_floor=floor)
+                               exact=tw["exact"], noise_floor=floor,
+                               oem=measured_states_flight(tw["raw"], tw["flight"], ATTAS) if oem else None)

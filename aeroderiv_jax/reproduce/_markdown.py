@@ -10,10 +10,22 @@ from ._noise import noise_sigmas
 __all__ = ["table1_markdown", "table2_body", "table2_page", "chain_sentence", "report_markdown"]
 
 def table2_body(rep: Reproduction, *, real: bool) -> str:
-    """Table 2 in the paper's layout: PDM, delta, EEM (and the twin's truth), beside the printed
-    values on the real records."""
-    tabs = {k: v for k, v in rep.table2.items() if k in ("PDM", "delta", "EEM", "truth")}
+    """Table 2 in the paper's layout: PDM, delta, EEM, OEM (when fitted; and the twin's truth),
+    beside the printed values on the real records (the paper has no OEM column)."""
+    tabs = {k: rep.table2[k] for k in ("PDM", "delta", "EEM", "OEM", "truth") if k in rep.table2}
     return table2_markdown(tabs, paper=PAPER if real else None)
+
+
+def oem_sentence(rep: Reproduction) -> str:
+    """What the OEM column is, and what its fit says about itself ("" without it)."""
+    fit = rep.table2.get("OEM_fit")
+    if not fit:
+        return ""
+    return (f"OEM: output error, `lateral_6dof` on the {' and '.join(fit['segments'])} manoeuvres "
+            f"({fit['samples']} samples) fitted to the measured states (beta, p, r, phi unsmoothed, ay at "
+            "the CG; nothing differentiated but the accelerometer's lever-arm term), initial states "
+            "estimated; its RSTD is 100 CRB / |estimate| (the Cramer-Rao bound, white residuals), not an "
+            f"RSTD over samples as the PDM's. Fit: {fit['verdict']}.")
 
 
 def table2_page(rep: Reproduction, *, real: bool, aircraft=None) -> str:
@@ -27,6 +39,8 @@ def table2_page(rep: Reproduction, *, real: bool, aircraft=None) -> str:
         "and samples. EEM: least squares with Cramer-Rao bounds.",
         chain_sentence(rep.config.chain, real),
     ]
+    if "OEM_fit" in rep.table2:
+        head.append(oem_sentence(rep))
     if lref:
         head.append(f"Cl and Cn are referred to {lref} m; p = p b/(2V), r = r b/(2V) with b = {aircraft.span} m.")
     return "\n".join(head) + "\n\n" + table2_body(rep, real=real) + "\n"
@@ -99,7 +113,7 @@ def _truth_markdown(rep: Reproduction) -> list[str]:
     chain, alt = rep.config.chain, other_chain(rep.config.chain)
     t2, truth = rep.table2, rep.truth
     cols = [("PDM", f"PDM {chain}"), (f"PDM_{alt}_chain", f"PDM {alt}"), ("EEM", f"EEM {chain}"),
-            (f"EEM_{alt}_chain", f"EEM {alt}"), ("PDM_exact_channels", "PDM exact channels")]
+            (f"EEM_{alt}_chain", f"EEM {alt}"), ("OEM", "OEM"), ("PDM_exact_channels", "PDM exact channels")]
     cols = [(m, lab) for m, lab in cols if m in t2]
     pdms = [(m, c) for m, c in (("PDM", chain), (f"PDM_{alt}_chain", alt)) if m in t2]
     floor = t2.get("noise_floor")
@@ -120,6 +134,10 @@ def _truth_markdown(rep: Reproduction) -> list[str]:
         ]
     else:
         lines += ["Error of each estimate against the twin's truth, %.", ""]
+    if "OEM" in t2:
+        lines += ["The OEM is fitted to the Ail and Rud manoeuvres only, to the measured states (no "
+                  "preprocessing chain); the noise floor's sigma is the EEM's, not the OEM's "
+                  "(`python -m benchmarks.oem_twin` measures the OEM's own scatter).", ""]
     lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for k in lateral_big(t2["PDM"], truth):
         err = {m: 100 * (t2[m][k]["avg"] / truth[k] - 1) for m, _ in cols}
@@ -129,6 +147,41 @@ def _truth_markdown(rep: Reproduction) -> list[str]:
             cells += [f"{sd[c]:.2f}" if sd[c] > 0 else "-" for _, c in pdms]
             cells += [f"{err[m] / sd[c]:+.1f}" if sd[c] > 0 else "-" for m, c in pdms]
         lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _oem_markdown(rep: Reproduction, real: bool) -> list[str]:
+    """The OEM column against the PDM and the EEM, in units of the OEM's bound."""
+    t2 = rep.table2
+    if "OEM" not in t2:
+        return []
+    fit = t2["OEM_fit"]
+    oem = t2["OEM"]
+    colored = any("crb_colored" in v for v in oem.values())
+    lines = ["## Output error (OEM)", "", oem_sentence(rep), "",
+             f"Status {fit['status']}, {fit['iterations']} iterations, det R {fit['det_R']:.4e}, "
+             f"success: {'yes' if fit['success'] else '**no**'}; {fit['seconds']:.1f} s "
+             f"({fit['compile_seconds']:.1f} s of it compiling). The OEM is a measurement beside the "
+             "paper's columns: no paper check reads it. Differences in units of the OEM's bound"
+             + (" (white; the coloured-residual bound beside)" if colored else "") + ":", ""]
+    head = ["key", "OEM", "CRB"] + (["CRB coloured"] if colored else []) + [
+        "PDM", "(PDM - OEM) / CRB", "EEM", "(EEM - OEM) / CRB"]
+    if rep.truth:
+        head += ["truth", "(OEM - truth) / CRB"]
+    lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    for k in lateral_big(t2["PDM"], rep.truth):
+        if k not in oem:
+            continue
+        o, c = oem[k]["avg"], oem[k]["crb"]
+        cells = [k, f"{o:.4f}", f"{c:.4f}"] + ([f"{oem[k].get('crb_colored', float('nan')):.4f}"] if colored else [])
+        for m in ("PDM", "EEM"):
+            v = t2[m][k]["avg"]
+            cells += [f"{v:.4f}", f"{(v - o) / c:+.1f}" if c > 0 else "-"]
+        if rep.truth:
+            cells += [f"{rep.truth[k]:.4f}", f"{(o - rep.truth[k]) / c:+.1f}" if c > 0 else "-"]
+        lines.append("| " + " | ".join(cells) + " |")
+    if fit["high_correlations"]:
+        lines += ["", "Correlations above 0.9: " + ", ".join(f"{a}/{b} {r:+.3f}" for a, b, r in fit["high_correlations"]) + "."]
     return lines + [""]
 
 
@@ -155,6 +208,7 @@ def report_markdown(rep: Reproduction, checks: dict, *, real: bool) -> str:
         table2_body(rep, real=real),
         "",
     ]
+    lines += _oem_markdown(rep, real)
     lines += _chains_markdown(rep)
     if rep.truth:
         lines += _truth_markdown(rep)

@@ -73,13 +73,18 @@ def run_reproduction(
     exact_flight: FlightData | None = None,
     other_flight: FlightData | None = None,
     noise_floor: dict | None = None,
+    oem_flight: FlightData | None = None,
+    aircraft=None,
     log: Callable[[str], None] = print,
 ) -> Reproduction:
     """Train, derive and compare on ``flight`` (CG channels beta, pstar, rstar, da, dr, CY, Cl, Cn).
 
     ``other_flight``: the same records through the other preprocessing chain (fitted with
     ``config.compare_seeds`` seeds; tables ``PDM_<chain>_chain`` and ``EEM_<chain>_chain``);
-    ``noise_floor``: :func:`twin_noise_floor` of the twin (kept as ``table2["noise_floor"]``).
+    ``noise_floor``: :func:`twin_noise_floor` of the twin (kept as ``table2["noise_floor"]``);
+    ``oem_flight``: the measured states of the same records (:func:`measured_states_flight`),
+    for Table 2's OEM column when ``config.oem`` (``table2["OEM"]``, the fit's status and verdict
+    in ``table2["OEM_fit"]``; ``aircraft`` default ATTAS).
     """
     t_start = time.perf_counter()
     timings = {}
@@ -150,6 +155,17 @@ def run_reproduction(
             afit = fit_flight(other_flight, dataclasses.replace(fit_cfg, seeds=n_alt, keep_every=None))
             table2[f"PDM_{alt}_chain"] = method_tables(afit.model, afit.X, afit.Y, methods=("PDM",))["PDM"]
         timings[f"{alt}_chain_seconds"] = time.perf_counter() - t0
+    # --- the output-error method on the aileron and rudder manoeuvres (no differentiated data)
+    if config.oem and oem_flight is not None:
+        from ..aircraft import ATTAS
+        from ._oem import oem_column
+
+        log("OEM: lateral_6dof on the Ail and Rud manoeuvres (measured states, initial states estimated)")
+        t0 = time.perf_counter()
+        table2["OEM"], table2["OEM_fit"] = oem_column(oem_flight, aircraft or ATTAS)
+        timings["oem_seconds"] = time.perf_counter() - t0
+        timings["oem_compile_seconds"] = table2["OEM_fit"]["compile_seconds"]
+        log(f"OEM: {table2['OEM_fit']['verdict']}")
     if noise_floor:
         table2["noise_floor"] = noise_floor
         if "seconds" in noise_floor:

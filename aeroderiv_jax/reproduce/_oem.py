@@ -1,0 +1,145 @@
+"""Table 2's OEM column: the output-error method (``lateral_6dof``) on the aileron and rudder
+manoeuvres, fitted to the measured states (:func:`measured_states_flight`, :func:`oem_column`).
+
+The output-error method integrates the model with the measured inputs and fits the simulated
+outputs to the measured ones; no measured signal is differentiated to form a regression. Its data
+here (:func:`measured_states_flight`):
+
+* outputs beta, p, r, phi, ay: beta carried from the noseboom to the CG with the measured
+  (bias-corrected) rates, **not smoothed** (the coefficient chains smooth it, which colours its
+  noise and would make the white-noise Cramer-Rao bound too small); p, r bias-corrected as
+  measured; phi as measured; ay at the CG as the coefficient chain computes it (the accelerometer's
+  lever arm, about 1 m, needs the angular accelerations: the one differentiated quantity, and
+  only in that correction);
+* inputs da, dr, q, theta, thrust_l, thrust_r as measured, alpha and V at the CG (unsmoothed, as
+  beta), qbar = rho V^2 / 2, ax, az at the CG from the chain (as ay).
+
+Model: :func:`aeroderiv_jax.oem.lateral_6dof` (Table 2's keys), the initial state of each segment
+**estimated** (x0="estimate"): fixing it at the first measured sample puts that sample's noise
+into the whole simulated manoeuvre, which on the twin made the scatter of Cl_r 17 times its
+bound; the output biases are held at 0 (the record's rate and accelerometer biases are removed
+with the values the coefficient chain uses). Bounds: the white-residual Cramer-Rao bound and the
+coloured-residual one (Morelli and Klein, every lag) beside it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._errors import AeroderivError
+from .._keys import lateral_keys
+from ..flight import FlightData
+
+__all__ = ["OEM_SEGMENT_NAMES", "measured_states_flight", "oem_segments", "oem_column",
+           "oem_table"]
+
+#: The manoeuvres the OEM column is fitted to, as two segments: the paper's Ail1 and Rud1
+#: records (the twin's "ail" and "rud" manoeuvres).
+OEM_SEGMENT_NAMES = ("Ail", "Rud")
+
+
+def measured_states_flight(raw: FlightData, chain_flight: FlightData, aircraft) -> FlightData:
+    """The OEM's data (module docstring) from the raw sensor record ``raw`` and the same record
+    through a coefficient chain (``chain_flight``: its CG accelerations and its bias values)."""
+    from ..flight._coefficients import flow_to_cg
+
+    if raw.n_samples != chain_flight.n_samples or tuple(raw.segments) != tuple(chain_flight.segments):
+        raise AeroderivError(f"{raw.name}: the raw record and the processed flight differ in samples "
+                             "or segments")
+    need = ("V_nb", "alpha_nb", "beta_nb", "p", "q", "r", "phi", "theta", "dr", "rho")
+    missing = [c for c in need if c not in raw]
+    if missing:
+        raise AeroderivError(f"{raw.name}: the OEM needs raw channel(s) {', '.join(missing)}")
+    biases = dict(chain_flight.meta.get("preprocessing", {}).get("biases") or {})
+    p, q, r = (np.asarray(raw[c], float) - biases.get(c, 0.0) for c in ("p", "q", "r"))
+    if raw.meta.get("flow_at", "noseboom") == "noseboom":
+        V, alpha, beta = flow_to_cg(raw["V_nb"], raw["alpha_nb"], raw["beta_nb"],
+                                    np.stack([p, q, r], -1), aircraft.noseboom)
+    else:
+        V, alpha, beta = (np.asarray(raw[c], float) for c in ("V_nb", "alpha_nb", "beta_nb"))
+    ch = {c: np.asarray(chain_flight[c], float) for c in ("ax", "ay", "az")}
+    ch.update(beta=beta, alpha=alpha, V=V, p=p, q=q, r=r, phi=np.asarray(raw["phi"], float),
+              theta=np.asarray(raw["theta"], float), da=_aileron(raw),
+              dr=np.asarray(raw["dr"], float), rho=np.asarray(raw["rho"], float),
+              qbar=0.5 * np.asarray(raw["rho"], float) * V**2)
+    for c in ("thrust_l", "thrust_r", "thrust"):
+        if c in raw:
+            ch[c] = np.asarray(raw[c], float)
+    meta = {"aircraft": chain_flight.meta.get("aircraft"), "oem_data": "measured states",
+            "biases": biases, "accelerations_from_chain": chain_flight.meta.get("preprocessing", {}).get("chain")}
+    return FlightData(np.asarray(raw.t, float).copy(), ch, tuple(raw.segments), meta,
+                      name=raw.name + ", measured states")
+
+
+def _aileron(raw: FlightData) -> np.ndarray:
+    if "da" in raw:
+        return np.asarray(raw["da"], float)
+    if "da_l" in raw and "da_r" in raw:
+        return 0.5 * (np.asarray(raw["da_r"], float) - np.asarray(raw["da_l"], float))
+    raise AeroderivError(f"{raw.name}: the OEM needs the aileron (da, or da_l and da_r)")
+
+
+def oem_segments(flight: FlightData) -> list[int]:
+    """The indices of the aileron and rudder manoeuvres: the paper's three records (or the twin's
+    three manoeuvres) are Elv, Ail, Rud in that order."""
+    if len(flight.segments) != 3:
+        raise AeroderivError(f"{flight.name}: the OEM column expects the paper's three manoeuvres "
+                             f"(Elv, Ail, Rud), found {len(flight.segments)} segment(s)")
+    return [1, 2]
+
+
+def oem_table(result, keys=None) -> dict:
+    """Table 2's entries of an :class:`~aeroderiv_jax.oem.OemResult`: per key ``avg`` (the
+    estimate), ``crb`` (its Cramer-Rao bound), ``rstd_pct`` (100 crb / |avg|: the bound's, as the
+    EEM's; the OEM has no spread over samples as the PDM has) and, when computed, ``crb_colored``
+    and ``rstd_colored_pct`` (coloured residuals)."""
+    keys = [k for k in (keys or lateral_keys()) if k in result.crb]
+    out = {}
+    for k in keys:
+        avg, crb = float(result.estimates[k]), float(result.crb[k])
+        e = {"avg": avg, "crb": crb, "rstd_pct": 100.0 * crb / abs(avg) if avg else None}
+        if result.crb_colored:
+            c = float(result.crb_colored[k])
+            e["crb_colored"] = c
+            e["rstd_colored_pct"] = 100.0 * c / abs(avg) if avg else None
+        out[k] = e
+    return out
+
+
+def fit_lateral_6dof(oem_flight: FlightData, aircraft, *, colored: str | bool = "morelli"):
+    """The OEM fit of the column: ``lateral_6dof(aircraft)`` with estimated initial states on the
+    Ail and Rud segments of ``oem_flight`` (:func:`measured_states_flight`). Returns the
+    :class:`~aeroderiv_jax.oem.OemResult` and the segment indices."""
+    from .. import oem as O
+
+    segs = oem_segments(oem_flight)
+    data = O.lateral_6dof_data(oem_flight, aircraft, segments=segs)
+    model = O.lateral_6dof(aircraft).replace(x0="estimate")
+    return O.oem(model, data, colored=colored), segs
+
+
+def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict]:
+    """(table, fit): Table 2's OEM entries (:func:`oem_table`) and what the fit says about itself
+    (status, verdict, success, iterations, det R, fit ratios, correlations above 0.9, the
+    identified model's eigenvalues, seconds)."""
+    t0 = time.perf_counter()
+    res, segs = fit_lateral_6dof(oem_flight, aircraft)
+    seconds = time.perf_counter() - t0
+    fit = {
+        "model": "lateral_6dof", "data": oem_flight.name,
+        "segments": [f"{OEM_SEGMENT_NAMES[i]} (segment {s})" for i, s in enumerate(segs)],
+        "samples": int(sum(a.shape[0] for a in res.residuals)),
+        "x0": "estimated per segment", "output_biases": "held at 0",
+        "status": res.status.name, "message": res.message, "verdict": res.verdict,
+        "success": bool(res.success), "iterations": int(res.iterations), "det_R": float(res.det_R),
+        "fit_quality": res.fit_quality, "fit_ratios": {k: float(v) for k, v in res.fit_ratios.items()},
+        "high_correlations": [list(c) for c in res.high_correlations],
+        "stable": res.stable, "eigenvalues": [[float(np.real(e)), float(np.imag(e))] for e in res.eigenvalues],
+        "colored_method": res.colored_method,
+        "bound_note": "rstd_pct is 100 CRB / |estimate| (white residuals), rstd_colored_pct the same with "
+                      "the coloured-residual bound; no RSTD over samples as for the PDM",
+        "seconds": seconds, "compile_seconds": float(res.compile_seconds),
+    }
+    return oem_table(res), fit
