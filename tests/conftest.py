@@ -31,6 +31,12 @@ if "AERODERIV_CACHE_DIR" not in os.environ:
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+# the same cache for the tests' own programs: the two test workers (pytest-xdist) and the CLI and
+# notebook processes the tests start share what any of them compiled; a cached program is the
+# same executable, so no result changes
+jax.config.update("jax_compilation_cache_dir", os.environ["AERODERIV_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 import pytest  # noqa: E402
 

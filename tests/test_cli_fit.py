@@ -163,7 +163,7 @@ def test_reproduce_twice_on_the_twin(tmp_path):
     t2 = json.loads((second / "table2.json").read_text())
     assert t1 == t2  # same seed, same numbers
     assert set(t1) == {"PDM", "delta", "EEM", "truth", "PDM_exact_channels", "PDM_matched_chain",
-                       "EEM_matched_chain"}
+                       "EEM_matched_chain", "OEM", "OEM_fit"}
     floor = json.loads((first / "noise_floor.json").read_text())
     assert floor["draws"] == 8 and floor["noise_seeds"] == list(range(1, 9))
     assert set(floor["paper"]) == set(floor["matched"]) and len(floor["paper"]) == 13

@@ -125,7 +125,8 @@ def test_oem_column_on_the_twin(twin_with_oem, tmp_path):
         assert e["rstd_pct"] == pytest.approx(100 * e["crb"] / abs(e["avg"]), rel=1e-12)
     assert fit["status"] == "CONVERGED" and fit["success"] is True and fit["verdict"].startswith("converged")
     assert fit["segments"] == ["Ail (segment 1)", "Rud (segment 2)"]
-    assert rep.timings["oem_seconds"] >= fit["compile_seconds"] >= 0
+    assert rep.timings["oem_seconds"] >= rep.timings["oem_compile_seconds"] >= 0
+    assert "seconds" not in fit and "compile_seconds" not in fit  # timings stay out of the table
     # the OEM is a measurement: the paper checks are those of the run without it
     assert "OEM" not in off.table2 and "oem_seconds" not in off.timings
     assert paper_checks(rep, real=False) == paper_checks(dataclasses.replace(
@@ -154,7 +155,7 @@ def test_oem_column_on_real_data(attas_path):
     # beta is the noseboom's carried to the CG, not the chain's smoothed one
     assert np.max(np.abs(fl.oem["beta"] - fl.flight["beta"])) > 0
     assert np.array_equal(fl.oem["phi"], fl.flight["phi"])
-    table, fit = oem_column(fl.oem, ATTAS)
+    table, fit, _ = oem_column(fl.oem, ATTAS)
     assert fit["status"] == "CONVERGED" and fit["success"] and fit["fit_quality"] == "good", fit["verdict"]
     assert fit["segments"] == ["Ail (segment 1)", "Rud (segment 2)"] and fit["samples"] == 751 + 751
     assert list(table) == list(lateral_keys())

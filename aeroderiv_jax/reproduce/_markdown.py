@@ -160,8 +160,10 @@ def _oem_markdown(rep: Reproduction, real: bool) -> list[str]:
     colored = any("crb_colored" in v for v in oem.values())
     lines = ["## Output error (OEM)", "", oem_sentence(rep), "",
              f"Status {fit['status']}, {fit['iterations']} iterations, det R {fit['det_R']:.4e}, "
-             f"success: {'yes' if fit['success'] else '**no**'}; {fit['seconds']:.1f} s "
-             f"({fit['compile_seconds']:.1f} s of it compiling). The OEM is a measurement beside the "
+             f"success: {'yes' if fit['success'] else '**no**'}; "
+             f"{rep.timings.get('oem_seconds', float('nan')):.1f} s "
+             f"({rep.timings.get('oem_compile_seconds', float('nan')):.1f} s of it compiling). "
+             "The OEM is a measurement beside the "
              "paper's columns: no paper check reads it. Differences in units of the OEM's bound"
              + (" (white; the coloured-residual bound beside)" if colored else "") + ":", ""]
     head = ["key", "OEM", "CRB"] + (["CRB coloured"] if colored else []) + [

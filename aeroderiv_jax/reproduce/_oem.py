@@ -120,10 +120,11 @@ def fit_lateral_6dof(oem_flight: FlightData, aircraft, *, colored: str | bool = 
     return O.oem(model, data, colored=colored), segs
 
 
-def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict]:
-    """(table, fit): Table 2's OEM entries (:func:`oem_table`) and what the fit says about itself
+def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict, dict]:
+    """(table, fit, timings): Table 2's OEM entries (:func:`oem_table`) and what the fit says about itself
     (status, verdict, success, iterations, det R, fit ratios, correlations above 0.9, the
-    identified model's eigenvalues, seconds)."""
+    identified model's eigenvalues) and, apart, its timings (seconds, compile_seconds: they
+    belong to the run's timings, not to the table, so that the same seed gives the same table)."""
     t0 = time.perf_counter()
     res, segs = fit_lateral_6dof(oem_flight, aircraft)
     seconds = time.perf_counter() - t0
@@ -140,6 +141,5 @@ def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict]:
         "colored_method": res.colored_method,
         "bound_note": "rstd_pct is 100 CRB / |estimate| (white residuals), rstd_colored_pct the same with "
                       "the coloured-residual bound; no RSTD over samples as for the PDM",
-        "seconds": seconds, "compile_seconds": float(res.compile_seconds),
     }
-    return oem_table(res), fit
+    return oem_table(res), fit, {"seconds": seconds, "compile_seconds": float(res.compile_seconds)}

@@ -162,9 +162,9 @@ def run_reproduction(
 
         log("OEM: lateral_6dof on the Ail and Rud manoeuvres (measured states, initial states estimated)")
         t0 = time.perf_counter()
-        table2["OEM"], table2["OEM_fit"] = oem_column(oem_flight, aircraft or ATTAS)
+        table2["OEM"], table2["OEM_fit"], oem_times = oem_column(oem_flight, aircraft or ATTAS)
         timings["oem_seconds"] = time.perf_counter() - t0
-        timings["oem_compile_seconds"] = table2["OEM_fit"]["compile_seconds"]
+        timings["oem_compile_seconds"] = oem_times["compile_seconds"]
         log(f"OEM: {table2['OEM_fit']['verdict']}")
     if noise_floor:
         table2["noise_floor"] = noise_floor
