@@ -51,7 +51,7 @@ from aeroderiv_jax.sim import simulate_flight  # noqa: E402
 
 CHAINS = ("paper", "matched")
 
-#: The aims of the output-error issue: mean within 0.3% of the truth, scatter within 30% of the
+#: The aims: mean within 0.3% of the truth, scatter within 30% of the
 #: mean CRB.
 BIAS_AIM_PCT = 0.3
 SCATTER_AIM = 0.3

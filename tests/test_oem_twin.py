@@ -55,7 +55,7 @@ def test_oem_twin_machinery(small_run):
         assert np.all(np.asarray(r[part]["crb_pct"]) > 0)
     assert set(r["others_scatter_pct"]) == {"EEM paper", "EEM matched"}
     assert all(len(v) == 13 and np.all(np.asarray(v) > 0) for v in r["others_scatter_pct"].values())
-    # the noise-free flight: the OEM on the measured-states data within the aim (0.3%)
+    # the noise-free flight: the OEM on the measured-states data within the benchmark's aim (0.3%)
     # (what is left is the chain's differentiated lever-arm term in ay)
     assert np.max(np.abs(r["noise_free_oem_error_pct"])) < BIAS_AIM_PCT, r["noise_free_oem_error_pct"]
 

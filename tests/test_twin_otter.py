@@ -1,6 +1,6 @@
 """The NASA Twin Otter record in SIDPAC's layout: ``aeroderiv data twin-otter`` then ``aeroderiv eem
 --colored morelli`` reproduce SIDPAC's equation-error estimates and both sets of bounds (its
-author's stored results, /work/shared/data/twin_otter/README.md) within 1%; the reader's
+author's stored results, ../shared/data/twin_otter/README.md) within 1%; the reader's
 coefficients against the README's formulas; bad input refused in one line."""
 
 import json
