@@ -39,7 +39,7 @@ import numpy as np
 from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
 from ..sim._eom import G0
-from ._model import OemData, OemModel, oem_data
+from ._model import OemData, OemModel, check_finite_channels, oem_data, selected_segments
 
 __all__ = ["lateral_6dof", "lateral_6dof_data", "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
 
@@ -145,17 +145,9 @@ def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None) -> O
         ch["thrust"], ch["thrust_diff"] = np.asarray(flight["thrust"], float), np.zeros(n)
     else:
         ch["thrust"], ch["thrust_diff"] = np.zeros(n), np.zeros(n)
-    for c, v in ch.items():
-        if not np.all(np.isfinite(v)):
-            i = int(np.flatnonzero(~np.isfinite(v))[0])
-            raise AeroderivError(f"{name}: channel {c!r} is not finite at sample {i}")
-    slices = flight.segment_slices()
-    idx = range(len(slices)) if segments is None else list(segments)
+    check_finite_channels(ch, name)
     zs, us, x0s, ts = [], [], [], []
-    for i in idx:
-        if not 0 <= int(i) < len(slices):
-            raise AeroderivError(f"{name}: segment {i}: the record has {len(slices)} segment(s)")
-        s = slices[int(i)]
+    for i, s in selected_segments(flight, segments, name):
         if s.stop - s.start < 2:
             raise AeroderivError(f"{name}: segment {i} has fewer than two samples")
         z = np.column_stack([ch[c][s] for c in LATERAL_6DOF_OUTPUTS])
@@ -163,6 +155,4 @@ def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None) -> O
         us.append(np.column_stack([ch[c][s] for c in LATERAL_6DOF_INPUTS]))
         x0s.append(z[0, :4].copy())
         ts.append(flight.t[s])
-    if not zs:
-        raise AeroderivError(f"{name}: no segments selected")
     return oem_data(zs, us, flight.dt, x0s, ts)

@@ -158,6 +158,30 @@ def oem_data(
     return OemData(tuple(zs), tuple(us), tuple(x0s), float(dt), ts)
 
 
+def check_finite_channels(channels: Mapping, name: str) -> None:
+    """One line naming ``name`` (the flight), the channel and the first sample that is not finite."""
+    for c, v in channels.items():
+        if not np.all(np.isfinite(v)):
+            i = int(np.flatnonzero(~np.isfinite(v))[0])
+            raise AeroderivError(f"{name}: channel {c!r} is not finite at sample {i}")
+
+
+def selected_segments(flight, segments, name: str):
+    """(index, slice) of each chosen segment of ``flight`` (all of them when ``segments`` is
+    None), checked one by one in the order given; an index outside the record, or no segment at
+    all, is a one-line error naming ``name``."""
+    slices = flight.segment_slices()
+    idx = range(len(slices)) if segments is None else list(segments)
+    n = 0
+    for i in idx:
+        if not 0 <= int(i) < len(slices):
+            raise AeroderivError(f"{name}: segment {i}: the record has {len(slices)} segment(s)")
+        n += 1
+        yield i, slices[int(i)]
+    if not n:
+        raise AeroderivError(f"{name}: no segments selected")
+
+
 def check_data(model: OemModel, data: OemData) -> None:
     """One clear line naming what does not fit between a model and its data."""
     ny, nu, nx = len(model.outputs), len(model.inputs), len(model.states)

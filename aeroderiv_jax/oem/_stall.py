@@ -41,7 +41,7 @@ import numpy as np
 
 from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
-from ._model import OemData, OemModel, oem_data
+from ._model import OemData, OemModel, check_finite_channels, oem_data, selected_segments
 
 __all__ = ["stall_kirchhoff", "stall_kirchhoff_lag", "stall_data", "stall_data_from_record",
            "likelihood_ratio", "STALL_INPUTS", "STALL_OUTPUTS", "ASPECT_RATIO"]
@@ -179,27 +179,17 @@ def stall_data(flight, *, mach=None, states: int = 0, segments=None) -> OemData:
         rho = (np.asarray(flight["rho"], float) if "rho" in flight
                else 2.0 * np.asarray(flight["qbar"], float) / ch["V"] ** 2)
         ch["mach"] = isa_mach(ch["V"], rho)
-    for c, v in ch.items():
-        if not np.all(np.isfinite(v)):
-            i = int(np.flatnonzero(~np.isfinite(v))[0])
-            raise AeroderivError(f"{name}: channel {c!r} is not finite at sample {i}")
+    check_finite_channels(ch, name)
     if np.any(ch["V"] <= 0):
         raise AeroderivError(f"{name}: channel 'V' not positive at sample "
                              f"{int(np.argmax(ch['V'] <= 0))}")
     ch["alphadot"] = differentiate(ch["alpha"], flight.t, flight.segments)
-    slices = flight.segment_slices()
-    idx = range(len(slices)) if segments is None else list(segments)
     zs, us, x0s, ts = [], [], [], []
-    for i in idx:
-        if not 0 <= int(i) < len(slices):
-            raise AeroderivError(f"{name}: segment {i}: the record has {len(slices)} segment(s)")
-        s = slices[int(i)]
+    for _, s in selected_segments(flight, segments, name):
         zs.append(np.column_stack([ch[c][s] for c in STALL_OUTPUTS]))
         us.append(np.column_stack([ch[c][s] for c in STALL_INPUTS]))
         x0s.append(np.ones(states))
         ts.append(flight.t[s])
-    if not zs:
-        raise AeroderivError(f"{name}: no segments selected")
     return oem_data(zs, us, flight.dt, x0s, ts)
 
 
