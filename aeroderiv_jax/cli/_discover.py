@@ -57,13 +57,22 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _line(s: str) -> str:
+    return s[0].upper() + s[1:] if s else s
+
+
 def run(args: argparse.Namespace) -> int:
     from .._io import provenance
     from ..aircraft import load_aircraft
     from ..discover import DiscoverConfig, discover, read_model, write_report
+    from ..discover._checks import check_config, prepare
     from ..discover._workflow import default_outputs
     from ..flight import read_csv
 
+    # every option, file and channel is checked before any work
+    cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds, arch=args.arch,
+                         alpha=args.alpha, t_min=args.t_min)
+    check_config(cfg)
     src = Path(args.flight)
     if not src.is_file():
         raise AeroderivError(f"{src}: flight file not found")
@@ -73,14 +82,17 @@ def run(args: argparse.Namespace) -> int:
     if out.is_dir() and any(out.iterdir()) and not args.force:
         raise AeroderivError(f"{out}: output directory exists and is not empty (use --force to "
                              "overwrite)")
-    flight = read_csv(src)
+    for opt, p in (("--aircraft", args.aircraft), ("--terms", args.terms)):
+        if p and not Path(p).is_file():
+            raise AeroderivError(f"{p}: file not found ({opt})")
     aircraft = load_aircraft(args.aircraft) if args.aircraft else None
+    terms = read_model(args.terms) if args.terms else None
     outputs = None
     if args.outputs:
         outputs = tuple(c.strip() for c in args.outputs.split(",") if c.strip())
         if not outputs:
             raise AeroderivError("--outputs: no coefficient given")
-    terms = read_model(args.terms) if args.terms else None
+    flight = read_csv(src)
     if terms is not None:
         missing = [c for c in (outputs or terms) if c not in terms]
         if missing:
@@ -90,12 +102,14 @@ def run(args: argparse.Namespace) -> int:
             outputs = default_outputs(flight)
         except AeroderivError as e:
             raise AeroderivError(f"{e} (--outputs)") from None
-    if args.iterations < 1 or args.seeds < 1:
-        raise AeroderivError("--iterations and --seeds must be positive")
-    if not 0 < args.alpha < 1:
-        raise AeroderivError(f"--alpha {args.alpha}: must be between 0 and 1")
-    cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds, arch=args.arch,
-                         alpha=args.alpha, t_min=args.t_min)
+    _, _, _, checks = prepare(flight, aircraft, outputs, terms, cfg)
+    # what the run will not do, and what the flight cannot tell apart, before the work starts
+    if checks.simulation_note:
+        print(f"{src.name}: {checks.simulation_note}")
+    for x in checks.excluded:
+        print(f"{src.name}: {x['reason']}")
+    for row in checks.confounded:
+        print(f"{src.name}: cannot tell apart: {row['sentence']}")
     res = discover(flight, aircraft, outputs=outputs, terms=terms, config=cfg)
     inputs = [src] + [Path(p) for p in (args.aircraft, args.terms) if p]
     prov = provenance(config=cfg.to_dict(), inputs=[str(p) for p in inputs],
@@ -105,12 +119,17 @@ def run(args: argparse.Namespace) -> int:
     names = [e["name"] for e in effects]
     print(f"{src.name}: " + (f"named {', '.join(names)}" if names else "no effect missing"))
     for e in effects:
-        print(f"  {e['sentence']} ({e['estimate']:.4g} +- {e['std_error']:.2g}, "
-              f"t = {e['statistic']['t']:.1f})")
+        print(f"  {e['sentence']} ({e['estimate']:.4g} +- {e['std_error']:.3g}, "
+              f"t = {e['statistic']['t']:.1f}; {e['covariance']}; closes "
+              f"{100 * e['gap_reduction']:.1f}% of the {e['coefficient']} gap)")
+    for row in res.cannot_tell_apart():
+        if row["kind"] == "alias":
+            print(f"  cannot tell apart: {row['sentence']}")
     for k, g in gap.items():
         b, a = (("diverged" if v is None else f"{v:.4g}") for v in (g["before"], g["after"]))
         print(f"  gap {k}: {b} -> {a}")
     for n in notes:
-        print(f"  note: {n}")
+        if n != checks.simulation_note:
+            print(f"  note: {n}")
     print(f"wrote {out}/report.json, report.md, model.json and the figures")
     return 0

@@ -31,7 +31,7 @@ import numpy as np
 
 from .._errors import AeroderivError
 
-__all__ = ["FlexibleFit", "flexible_fit", "pair_scores", "linear_scores"]
+__all__ = ["FlexibleFit", "check_arch", "flexible_fit", "pair_scores", "linear_scores"]
 
 
 class FlexibleFit:
@@ -74,6 +74,20 @@ def _init_params(seed: int, seeds: int, n_out: int, sizes: tuple):
     return tuple(jnp.asarray(m) for m in mats)
 
 
+def check_arch(arch: str, n_in: int, n_out: int) -> tuple[int, ...]:
+    """The layer sizes of a flexible network ``per_output:H1,H2,...`` with at least two hidden
+    layers of several neurons (raises AeroderivError otherwise)."""
+    from ..fitting import parse_arch
+
+    layout, sizes = parse_arch(arch, n_in, n_out)
+    if layout != "per_output":
+        raise AeroderivError(f"--arch {arch!r}: the flexible fit uses per_output:H1,H2,...")
+    if len(sizes) < 4 or sizes[1] == 1:
+        raise AeroderivError(f"--arch {arch!r}: use two hidden layers of several neurons "
+                             "(a single-neuron bottleneck has rank-one Hessians)")
+    return sizes
+
+
 def flexible_fit(flight, inputs: Sequence[str], outputs: Sequence[str], *,
                  arch: str = "per_output:10,10", iterations: int = 1500, seeds: int = 3,
                  seed: int = 0) -> FlexibleFit:
@@ -82,16 +96,11 @@ def flexible_fit(flight, inputs: Sequence[str], outputs: Sequence[str], *,
     import jax
 
     from ..derivs import pdm_seeds
-    from ..fitting import parse_arch, prepare_arrays
+    from ..fitting import prepare_arrays
     from ..nn import Model, fit_scaling, predict_batch, scale
     from ..train import train
 
-    layout, sizes = parse_arch(arch, len(inputs), len(outputs))
-    if layout != "per_output":
-        raise AeroderivError(f"arch {arch!r}: the flexible fit uses per_output:H1,H2,...")
-    if len(sizes) < 4 or sizes[1] == 1:
-        raise AeroderivError(f"arch {arch!r}: use two hidden layers of several neurons "
-                             "(a single-neuron bottleneck has rank-one Hessians)")
+    sizes = check_arch(arch, len(inputs), len(outputs))
     if int(seeds) < 1 or int(iterations) < 1:
         raise AeroderivError("flexible fit: seeds and iterations must be positive")
     X, Y = prepare_arrays(flight, inputs, outputs)

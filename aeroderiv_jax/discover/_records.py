@@ -16,6 +16,7 @@ from jaxtyping import Float
 
 from ..flight import FlightData
 from ..sim._terms import Term
+from ._checks import CHANNEL_CORRELATION, MIN_CHANNEL_SNR, MIN_GAP_REDUCTION
 from ._network import FlexibleFit
 from ._terms import CANDIDATE_CHANNELS, Model, model_to_json, term_name
 
@@ -28,9 +29,12 @@ Simulation = dict[str, Any]
 
 #: what the threshold of the term tests applies to (recorded in report.json)
 TEST_STATISTIC = ("t of the term in least squares prewhitened by an AR(p) model of the residuals "
-                  "(p by BIC), with a Newey-West covariance of the prewhitened problem; a term is "
-                  "named when |t| >= threshold, its least-squares and GLS estimates agree in sign "
-                  "and it lowers the hv-block cross-validation error")
+                  "(p by BIC), with a Newey-West covariance of the prewhitened problem (t = the "
+                  "GLS estimate / its standard error, both reported); a term is named when "
+                  "|t| >= threshold, its least-squares and GLS estimates agree in sign, it lowers "
+                  "the hv-block cross-validation error and it lowers the RMS gap of its "
+                  f"coefficient by at least {100 * MIN_GAP_REDUCTION:g}%, and still passes the "
+                  "t and gap tests in the final model with every named term")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,13 +66,15 @@ class DiscoverConfig:
 
 class Fit(NamedTuple):
     """A model fitted by least squares (equation error), per coefficient: the estimates in the
-    order of the terms, the residuals, the coloured-residual standard errors and covariance."""
+    order of the terms, the residuals, the coloured-residual standard errors and covariance
+    (least squares with a Newey-West covariance, Bartlett window, lag ``lags[c]``)."""
 
     model: Model
     theta: dict[str, Float[np.ndarray, " terms"]]
     residuals: dict[str, Float[np.ndarray, " samples"]]
     std_errors: dict[str, Float[np.ndarray, " terms"]]
     covariance: dict[str, Float[np.ndarray, "terms terms"]]
+    lags: dict[str, int] | None = None  # Newey-West lag of each coefficient's covariance
 
     def estimates(self) -> dict[str, float]:
         """{term name: estimate} over all coefficients."""
@@ -97,6 +103,7 @@ class Found(NamedTuple):
     t_white: float
     aliases: list[dict[str, Any]]
     form: dict[str, Any] | None = None  # the form comparison (_select.compare_forms)
+    final: dict[str, Any] | None = None  # its test in the final model (_select.final_statistics)
 
 
 class Baseline(NamedTuple):
@@ -157,6 +164,32 @@ class DiscoverResult:
     naming: Naming
     refit: Refit
     disagreement: Disagreement
+    checks: Any = None  # what was checked before any work (_checks.Checks)
+
+    def cannot_tell_apart(self) -> list[dict]:
+        """What this flight cannot tell apart, each with what data would separate it: pairs of
+        candidate channels that vary together (:func:`._checks.confounded_channels`) and named
+        terms with an alias (a candidate whose part orthogonal to the model correlates with
+        the term's by |r| >= 0.9). Rows: {kind ("channels" or "alias"), what, correlation,
+        sentence, separate_by}."""
+        out = []
+        for row in (self.checks.confounded if self.checks is not None else []):
+            out.append({"kind": "channels", "what": list(row["channels"]),
+                        "correlation": row["correlation"], "sentence": row["sentence"],
+                        "separate_by": row["separate_by"]})
+        for e in self.refit.effects:
+            for a in e.get("aliases") or []:
+                same = a["channels"] == sorted(e["factors"])
+                sep = (f"fly {' and '.join(sorted(e['factors']))} at more amplitudes" if same else
+                       f"fly manoeuvres that vary {', '.join(sorted(set(a['channels']) | set(e['factors'])))} "
+                       "independently")
+                out.append({"kind": "alias", "what": [e["name"], a["name"]],
+                            "correlation": a["correlation"],
+                            "sentence": (f"{e['name']} cannot be told apart from {a['name']} on this "
+                                         f"flight (their parts not explained by the model correlate "
+                                         f"by r = {a['correlation']:+.2f}); to separate them, {sep}."),
+                            "separate_by": sep})
+        return out
 
     def model_json(self) -> dict:
         fit = self.refit.fit
@@ -170,6 +203,7 @@ class DiscoverResult:
             "flight": self.flight.name,
             "outputs": list(self.outputs),
             "channels": list(self.channels),
+            "cannot_tell_apart": self.cannot_tell_apart(),
             "effects": self.refit.effects,
             "windows": [{k: w[k] for k in ("channel", "t_start", "t_end")} for w in d.windows],
             "gap": self.refit.gap,
@@ -183,4 +217,7 @@ class DiscoverResult:
             "scores": self.naming.scores(),
             "baseline": model_to_json(self.baseline.fit.model, self.baseline.fit.estimates()),
             "config": cfg.to_dict(),
+            "checks": self.checks.to_dict() if self.checks is not None else None,
+            "criteria": {"min_gap_reduction": MIN_GAP_REDUCTION, "min_channel_snr": MIN_CHANNEL_SNR,
+                         "channel_correlation": CHANNEL_CORRELATION},
         }

@@ -3,11 +3,14 @@
 Files written by :func:`write_report` into the output directory (each through a temporary file
 and a rename):
 
-* ``report.json``: ``effects`` [{coefficient, kind, factors, knot, name, sentence, estimate,
-  std_error, statistic}], ``windows`` [{channel, t_start, t_end}], ``gap`` {name: {before,
+* ``report.json``: ``cannot_tell_apart`` [{kind, what, correlation, sentence, separate_by}],
+  ``effects`` [{coefficient, kind, factors, knot, name, sentence, estimate, std_error,
+  covariance (how the standard error is computed; statistic.t = estimate / std_error),
+  gap_reduction, least_squares {estimate, std_error, covariance} (the refit model.json holds),
+  statistic}], ``checks`` (what was checked before any work), ``windows`` [{channel, t_start, t_end}], ``gap`` {name: {before,
   after}} for every coefficient and simulated state, and the details (thresholds, candidates,
   network scores, configuration, provenance);
-* ``report.md``: the same for a reader;
+* ``report.md``: the same for a reader, starting with what the flight cannot tell apart;
 * ``model.json``: the baseline plus the effects found, per coefficient (readable by
   :func:`read_model`, a starting model of ``discover(terms=...)``);
 * ``residuals.png`` (residual before and after, windows shaded), ``derivative_map.png`` (the
@@ -72,18 +75,48 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
     L.append(f"Coefficients modelled: {', '.join(res.outputs)}; candidate channels: "
              f"{', '.join(res.channels)}.")
     L.append("")
+    L.append("## What this flight cannot tell apart")
+    L.append("")
+    cta = rep.get("cannot_tell_apart") or []
+    if cta:
+        for row in cta:
+            L.append(f"- {row['sentence']}")
+    else:
+        L.append("Nothing found: no two candidate channels vary together (|r| >= "
+                 f"{rep['criteria']['channel_correlation']:g}) and no named term has an alias.")
+    L.append("")
+    ck = res.checks
+    if ck is not None and (ck.excluded or ck.simulation_note or ck.margin):
+        L.append("## Checked before the work")
+        L.append("")
+        if ck.simulation_note:
+            L.append(f"- {ck.simulation_note[0].upper()}{ck.simulation_note[1:]}.")
+        for x in ck.excluded:
+            L.append(f"- {x['reason']}.")
+        if ck.margin:
+            L.append(f"- {ck.margin_note[0].upper()}{ck.margin_note[1:]}.")
+        L.append("")
     L.append("## Effects named")
     L.append("")
     if not effects:
         L.append("No effect is missing: no candidate term passed the test "
-                 f"(|t| >= {threshold:.2f} and a lower cross-validation error).")
+                 f"(|t| >= {threshold:.2f}, a lower cross-validation error and a gap at least "
+                 f"{100 * rep['criteria']['min_gap_reduction']:g}% smaller).")
     else:
-        L.append("| name | estimate | std. error | t (threshold) | t if residuals were white |")
-        L.append("|---|---|---|---|---|")
+        L.append("Estimate, standard error and t = estimate / standard error from the same fit "
+                 "(the test's, named in the covariance column); the least-squares estimate that "
+                 "model.json holds is given beside it.")
+        L.append("")
+        L.append("| name | estimate | std. error | t (threshold) | covariance | gap closed | "
+                 "least squares (std. error) | t if residuals were white |")
+        L.append("|---|---|---|---|---|---|---|---|")
         for e in effects:
             s = e["statistic"]
+            ls = e["least_squares"]
             L.append(f"| {e['name']} | {_fmt(e['estimate'])} | {_fmt(e['std_error'], 2)} | "
-                     f"{s['t']:.1f} ({s['threshold']:.2f}) | {s['t_white']:.1f} |")
+                     f"{s['t']:.1f} ({s['threshold']:.2f}) | {e['covariance']} | "
+                     f"{100 * e['gap_reduction']:.1f}% | {_fmt(ls['estimate'])} "
+                     f"({_fmt(ls['std_error'], 2)}) | {s['t_white']:.1f} |")
         L.append("")
         for e in effects:
             L.append(f"- {e['sentence']}")
@@ -134,16 +167,18 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
     L.append("")
     L.append("## How a term is tested")
     L.append("")
-    L.append(rep["threshold"]["statistic"] + "; the least-squares and GLS estimates must agree in "
-             f"sign. Threshold |t| >= {threshold:.2f} "
-             f"(max(t_min = {res.config.t_min}, Bonferroni at alpha = {res.config.alpha})).")
+    L.append(rep["threshold"]["statistic"] + ". Threshold |t| >= "
+             f"{threshold:.2f} (max(t_min = {res.config.t_min}, Bonferroni at alpha = "
+             f"{res.config.alpha})).")
     L.append("")
-    L.append("| coefficient | candidate | network score | t | t white | AR order | HAC lag | named |")
-    L.append("|---|---|---|---|---|---|---|---|")
+    L.append("| coefficient | candidate | network score | t | t white | AR order | HAC lag | "
+             "gap closed | named |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
     for c in res.naming.candidates:
+        named = "yes" if c["accepted"] else ("dropped: " + c["dropped"] if c.get("dropped") else "")
         L.append(f"| {c['coefficient']} | {c['name']} | {c['score']:.2f} | {c['t']:.2f} | "
                  f"{c['t_white']:.2f} | {c['ar_order']} | {c['hac_lag']} | "
-                 f"{'yes' if c['accepted'] else ''} |")
+                 f"{100 * c.get('gap_reduction', 0.0):.1f}% | {named} |")
     L.append("")
     return "\n".join(L)
 

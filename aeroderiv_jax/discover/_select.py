@@ -12,7 +12,11 @@ are proposed as linear terms by the first derivatives. Forward selection per coe
 (:func:`._stats.term_test`) is added when |t| passes the threshold, its least-squares and GLS
 estimates agree in sign (both are consistent when the term is right; opposite signs mark a
 proxy fitted to the residuals' slow part) AND the term lowers the hv-block cross-validation
-error (:func:`._stats.hv_block_cv`); repeat. A named term whose part orthogonal to the model
+error (:func:`._stats.hv_block_cv`) AND it lowers the coefficient's RMS gap by at least
+:data:`._checks.MIN_GAP_REDUCTION`; repeat. Then every term found is checked again in the
+final model (:func:`final_statistics`: its prewhitened-GLS t among all the terms, and the gap
+it closes when dropped from them); one that no longer passes is dropped, and the check is
+repeated. A named term whose part orthogonal to the model
 correlates with another candidate's by |r| >= :data:`ALIAS_CORRELATION` is reported with that
 alias (the flight cannot tell them apart).
 """
@@ -28,13 +32,15 @@ from jaxtyping import Float
 
 from .._errors import AeroderivError
 from ..sim._terms import Term, evaluate_term, term
+from ._checks import MIN_GAP_REDUCTION
 from ._records import DiscoverConfig, Found, Proposal
 from ._stats import (ar_filter, ar_regression_bic, diff_noise_std, gram_condition, hv_block_cv, ols,
-                     segment_bounds, term_test)
+                     prewhitened_fit, segment_bounds, term_test)
 from ._terms import design_matrix, term_name
 
 __all__ = ["MAX_CONDITION", "ALIAS_CORRELATION", "FORM_DECISIVE", "check_rank", "candidate_forms",
-           "proposals", "compare_forms", "flown_levels", "knot_interval", "select_terms"]
+           "proposals", "compare_forms", "flown_levels", "knot_interval", "select_terms",
+           "gap_reduction", "covariance_name", "final_statistics"]
 
 #: designs whose column-scaled condition number exceeds this are treated as collinear
 #: (cond^2 * eps = 1e-6: six digits of the Gram matrix left)
@@ -375,7 +381,10 @@ def select_terms(c: str, model_c: Sequence[Term], data: Mapping[str, np.ndarray]
             # estimates of opposite sign mean a proxy fitted to the residuals' slow part
             agree = np.sign(cand["ols_estimate"]) == np.sign(cand["test"]["estimate"])
             row["ols_gls_agree"] = bool(agree)
-            if chosen is None and abs(cand["test"]["t"]) >= threshold and agree:
+            red = gap_reduction(A, cand["col"], y)
+            row["gap_reduction"] = red
+            if (chosen is None and abs(cand["test"]["t"]) >= threshold and agree
+                    and red >= MIN_GAP_REDUCTION):
                 cv1 = hv_block_cv(np.column_stack([A, cand["col"]]), y, segments, block=block,
                                   gap=gap)
                 row["cv_sse_before"], row["cv_sse_after"] = cv0, cv1
@@ -391,7 +400,70 @@ def select_terms(c: str, model_c: Sequence[Term], data: Mapping[str, np.ndarray]
                                                    if f[0] not in chosen["form_terms"]]),
                            chosen["form"]))
         remaining = [p for p in remaining if p is not chosen["prop"]]
+    while found:
+        fin = final_statistics(c, terms, [f.term for f in found], data, y, segments, cfg)
+        bad = [f for f in found if abs(fin[f.term]["t"]) < threshold
+               or fin[f.term]["gap_reduction"] < MIN_GAP_REDUCTION]
+        if not bad:
+            found = [f._replace(final=fin[f.term]) for f in found]
+            break
+        worst = min(bad, key=lambda f: min(abs(fin[f.term]["t"]) / threshold,
+                                           fin[f.term]["gap_reduction"] / MIN_GAP_REDUCTION))
+        terms.remove(worst.term)
+        found.remove(worst)
+        name = term_name(c, worst.term)
+        for row in rows:
+            if row["accepted"] and row["name"] == name:
+                row["accepted"] = False
+                row["dropped"] = (f"in the final model t = {fin[worst.term]['t']:.2f} and the gap "
+                                  f"falls by {100 * fin[worst.term]['gap_reduction']:.1f}% "
+                                  f"(needed: |t| >= {threshold:.2f} and >= "
+                                  f"{100 * MIN_GAP_REDUCTION:g}%)")
     return terms, found, rows
+
+
+def gap_reduction(A: Float[np.ndarray, "samples terms"], col: Float[np.ndarray, " samples"],
+                  y: Float[np.ndarray, " samples"]) -> float:
+    """1 - RMS(y ~ [A, col]) / RMS(y ~ A): the fraction of the RMS gap (least squares) that the
+    column closes."""
+    _, r0, _ = ols(A, y)
+    _, r1, _ = ols(np.column_stack([A, col]), y)
+    s0 = float(r0 @ r0)
+    return 1.0 - math.sqrt(float(r1 @ r1) / s0) if s0 > 0 else 0.0
+
+
+def covariance_name(ar_order: int, lag: int) -> str:
+    """How the standard error of a named term's estimate is computed (the one its t uses)."""
+    return (f"prewhitened GLS (AR({ar_order}) errors), Newey-West HAC covariance (Bartlett, "
+            f"lag {lag})")
+
+
+def final_statistics(c: str, terms: Sequence[Term], found: Sequence[Term],
+                     data: Mapping[str, np.ndarray], y: np.ndarray, segments, cfg) -> dict:
+    """Each term of ``found`` in the final model ``terms``: {term: {estimate, std_error, t
+    (= estimate / std_error), ar_order, lag, covariance (its name), base ({name: GLS estimate}
+    of every term of the model), t_white (least squares with white-noise standard error),
+    gap_reduction (the RMS gap the term closes when dropped from the model and the others
+    refitted, :func:`gap_reduction`)}}. The estimates and their covariance are those of the
+    test: least squares prewhitened by an AR(p) model of the residuals with a Newey-West
+    covariance (:func:`._stats.prewhitened_fit`)."""
+    A = design_matrix(terms, data)
+    fit = prewhitened_fit(A, y, segments, max_order=cfg.ar_order)
+    th_w, r_w, xi = ols(A, y)
+    s2 = float(r_w @ r_w) / (len(y) - A.shape[1])
+    p, lag = int(len(fit["ar"])), int(fit["lag"])
+    base = {term_name(c, t): float(v) for t, v in zip(terms, fit["theta"])}
+    out = {}
+    for tt in found:
+        k = list(terms).index(tt)
+        est, se = float(fit["theta"][k]), float(fit["std_error"][k])
+        se_w = math.sqrt(s2 * xi[k, k])
+        others = [j for j in range(A.shape[1]) if j != k]
+        out[tt] = {"estimate": est, "std_error": se, "t": est / se if se > 0 else math.inf,
+                   "ar_order": p, "lag": lag, "covariance": covariance_name(p, lag),
+                   "base": base, "t_white": float(th_w[k] / se_w) if se_w > 0 else math.inf,
+                   "gap_reduction": gap_reduction(A[:, others], A[:, k], y)}
+    return out
 
 
 def _aliases(c, A, chosen, allforms):

@@ -43,7 +43,7 @@ from ..aircraft import Aircraft
 from ..sim._eom import G0, rk4_step
 from ..sim._terms import Term, evaluate_term
 
-__all__ = ["STATES", "SIMULATION_INPUTS", "simulated_groups", "simulate_model", "state_sensitivity"]
+__all__ = ["STATES", "SIMULATION_INPUTS", "simulated_groups", "missing_inputs", "simulate_model", "state_sensitivity"]
 
 STATES = ("alpha", "q", "theta", "beta", "p", "r", "phi")
 _LONG = ("alpha", "q", "theta")
@@ -57,14 +57,36 @@ def simulated_groups(model: Mapping) -> tuple[bool, bool]:
     return "Cm" in model, ("Cl" in model and "Cn" in model)
 
 
+_NEED = ("V", "alpha", "q", "theta", "beta", "p", "r", "phi", "da", "de", "dr")
+
+
+def missing_inputs(flight, model: Mapping) -> list[str]:
+    """The channels the simulation of ``model`` needs and the flight lacks (empty: it can
+    run): the states and controls, rho or qbar, a CY (CL) channel where the lateral
+    (longitudinal) group is integrated without a CY (CL) model, and every channel of the
+    model's terms (p*, q*, r* are computed)."""
+    lon, lat = simulated_groups(model)
+    out = [c for c in _NEED if c not in flight]
+    if "rho" not in flight and "qbar" not in flight:
+        out.append("rho (or qbar)")
+    if lat and "CY" not in model and "CY" not in flight:
+        out.append("CY")
+    if lon and "CL" not in model and "CL" not in flight:
+        out.append("CL")
+    extra = sorted({c for terms in model.values() for t in terms for c in t.channels}
+                   - set(_NEED) - {"pstar", "qstar", "rstar"})
+    out += [c for c in extra if c not in flight]
+    return out
+
+
 def _inputs(flight, model, aircraft: Aircraft):
     lon, lat = simulated_groups(model)
     if not (lon or lat):
         raise AeroderivError("simulation: the model has no moment coefficient (Cm, or Cl and Cn)")
-    need = ["V", "alpha", "q", "theta", "beta", "p", "r", "phi", "da", "de", "dr"]
-    for c in need:
-        if c not in flight:
-            raise AeroderivError(f"{flight.name}: simulation needs channel {c!r}")
+    missing = missing_inputs(flight, model)
+    if missing:
+        raise AeroderivError(f"{flight.name}: simulation needs channel(s) {', '.join(missing)}")
+    need = list(_NEED)
     ch = {c: np.asarray(flight[c], float) for c in need}
     n = flight.n_samples
     ch["rho"] = np.asarray(flight["rho"], float) if "rho" in flight else (

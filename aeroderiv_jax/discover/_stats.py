@@ -301,12 +301,17 @@ def hv_block_cv(A: np.ndarray, y: np.ndarray, segments=None, *, block: int = 125
     return sse
 
 
-def windowed_mean(x: np.ndarray, window: int, segments=None) -> tuple[np.ndarray, np.ndarray]:
-    """Means of ``x`` over every run of ``window`` consecutive samples inside one segment.
+def windowed_mean(x: np.ndarray, window: int, segments=None, edge: int = 0
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Means of ``x`` over every run of ``window`` consecutive samples inside one segment,
+    leaving out the first and last ``edge`` samples of every segment (samples that the
+    preprocessing chain computed with its end formulas, :func:`._checks.chain_margin`).
     Returns (start indices, means)."""
     x = np.asarray(x, float)
+    edge = max(0, int(edge))
     starts, vals = [], []
     for a, b in segment_bounds(x.shape[0], segments):
+        a, b = a + edge, b - edge
         if b - a < window:
             continue
         c = np.concatenate([[0.0], np.cumsum(x[a:b])])
@@ -317,31 +322,37 @@ def windowed_mean(x: np.ndarray, window: int, segments=None) -> tuple[np.ndarray
     return np.concatenate(starts), np.concatenate(vals)
 
 
-def _merge(t, starts, flags, stat, window, dt):
+def _merge(t, starts, flags, stat, window, dt, segment_of):
+    """Flagged windows merged into time intervals; two windows are merged only when they
+    overlap or touch and lie in the same segment, so that no interval spans a join between
+    manoeuvres (whose time may run on without a jump)."""
     out = []
     cur = None
     for s, f, v in zip(starts, flags, stat):
         if not f:
             continue
         t0, t1 = float(t[s]), float(t[min(s + window - 1, len(t) - 1)])
-        if cur is not None and t0 <= cur["t_end"] + 1.5 * dt and s < cur["_stop"] + window:
+        seg = int(segment_of[s])
+        if (cur is not None and seg == cur["_seg"] and t0 <= cur["t_end"] + 1.5 * dt
+                and s < cur["_stop"] + window):
             cur["t_end"] = max(cur["t_end"], t1)
             cur["peak"] = max(cur["peak"], float(v))
             cur["_stop"] = s + window
         else:
             if cur is not None:
                 out.append(cur)
-            cur = {"t_start": t0, "t_end": t1, "peak": float(v), "_stop": s + window}
+            cur = {"t_start": t0, "t_end": t1, "peak": float(v), "_stop": s + window, "_seg": seg}
     if cur is not None:
         out.append(cur)
     for w in out:
         w.pop("_stop")
+        w.pop("_seg")
     return out
 
 
 def excess_windows(t: np.ndarray, residual: np.ndarray, segments=None, *, noise: np.ndarray
                    | None = None, sd: np.ndarray | float | None = None, window: int = 25,
-                   alpha: float = 0.01) -> dict:
+                   alpha: float = 0.01, edge: int = 0) -> dict:
     """Time windows where a residual is larger than the noise explains.
 
     Statistic: the mean of z^2 over a sliding window of ``window`` samples (within segments),
@@ -354,6 +365,11 @@ def excess_windows(t: np.ndarray, residual: np.ndarray, segments=None, *, noise:
     * ``sd``: the standard deviation the residual may have at each sample (for a simulated
       state: parameter uncertainty and sensor noise); nu = 1, the fully correlated case, which
       bounds every nu >= 1 from above.
+
+    Windows lie within one segment and never span a join between manoeuvres; ``edge``: the
+    first and last ``edge`` samples of every segment are in no window (samples the
+    preprocessing chain computed with its end formulas, :func:`._checks.chain_margin`; they are
+    never counted as a discrepancy).
 
     Threshold: the chi^2 quantile at 1 - alpha / (number of disjoint windows), a Bonferroni
     bound on the family-wise rate of a false window. Returns {"windows": [{t_start, t_end,
@@ -386,11 +402,14 @@ def excess_windows(t: np.ndarray, residual: np.ndarray, segments=None, *, noise:
         z2 = (r / s) ** 2
         stat_name = (f"mean of (error/sd)^2 over {window} samples, sd from parameter uncertainty "
                      f"and sensor noise; chi^2_1 bound")
-    starts, ms = windowed_mean(z2, window, segments)
+    starts, ms = windowed_mean(z2, window, segments, edge)
     dt = float(np.median(np.diff(t))) if n > 1 else 1.0
-    wins = _merge(np.asarray(t, float), starts, ms > thr, ms, window, dt)
+    segment_of = np.zeros(n, int)
+    for i, (a, _b) in enumerate(segment_bounds(n, segments)):
+        segment_of[a:] = i
+    wins = _merge(np.asarray(t, float), starts, ms > thr, ms, window, dt, segment_of)
     return {"windows": wins, "statistic": stat_name, "threshold": float(thr), "nu": float(nu),
-            "alpha": float(alpha), "window_s": float(window * dt),
+            "alpha": float(alpha), "window_s": float(window * dt), "edge": int(edge),
             "max": float(ms.max()) if ms.size else 0.0}
 
 

@@ -29,6 +29,7 @@ __all__ = [
     "design_matrix",
     "term_name",
     "term_sentence",
+    "break_change_phrase",
     "linear_baseline",
     "LATERAL_BASELINE",
     "LONGITUDINAL_BASELINE",
@@ -125,6 +126,22 @@ def _knot_phrase(ch: str, k: float, interval: Mapping | None, angle: bool) -> st
             f"{v(plo)}-{v(phi)}{unit})")
 
 
+def break_change_phrase(slope: float, change: float, per: str = "per rad") -> str:
+    """What a slope break does to the derivative, in numbers that agree with each other and
+    with the estimate: ``from -0.1928 to -0.07712 per rad beyond the knot: -60% in
+    magnitude`` (``to`` is ``slope + change``, the percentage is the change of magnitude
+    between the two printed values), or where the derivative changes sign, ``from 4.489 to
+    -3.606 per rad beyond the knot: it changes sign`` (a percentage of magnitude would hide
+    that)."""
+    new = slope + change
+    a, b = f"{slope:.4g}", f"{new:.4g}"
+    s = f"from {a} to {b} {per} beyond the knot: "
+    if new == 0 or math.copysign(1.0, new) != math.copysign(1.0, slope):
+        return s + "it changes sign"
+    pa, pb = abs(float(a)), abs(float(b))
+    return s + f"{100 * (pb - pa) / pa:+.0f}% in magnitude"
+
+
 def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | None = None,
                   knot_interval: Mapping | None = None) -> str:
     """A plain sentence for a term: what changes with what, and by how much.
@@ -143,13 +160,11 @@ def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | No
         k = t.knot_dict[ch]
         lin = base.get(f"{coefficient}_{short_channel(ch)}")
         unit = "deg" if ch in ("alpha", "beta", "da", "de", "dr") else ""
-        change = "rises" if (lin is not None and abs(lin + estimate) > abs(lin)) else "falls"
         per = "per rad" if unit else "per unit"
         s = (f"{name}: {_derivative_phrase(coefficient, ch)} changes by {estimate:+.4g} {per} "
              f"beyond {_knot_phrase(ch, k, knot_interval, bool(unit))}")
         if lin is not None and lin != 0:
-            pct = 100 * (abs(lin + estimate) - abs(lin)) / abs(lin)
-            s += f" (it {change} from {lin:.4g} to {lin + estimate:.4g}, {pct:+.0f}% in magnitude)"
+            s += " (" + break_change_phrase(lin, estimate, per) + ")"
         return s + "."
     if len(facs) == 1:
         ch, n = facs[0]

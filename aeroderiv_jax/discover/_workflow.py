@@ -39,6 +39,7 @@ from ..flight import FlightData
 from ..sim._terms import Term
 from ._records import (Baseline, Disagreement, DiscoverConfig, DiscoverResult, Fit, Naming, Refit,
                        Simulation)
+from ._checks import chain_margin, prepare
 from ._select import FORM_DECISIVE, check_rank, proposals, select_terms
 from ._simulate import STATES, simulate_model
 from ._stats import andrews_lag, diff_noise_std, excess_windows, hac_covariance, ols
@@ -74,7 +75,7 @@ def fit_model(model: Model, data: Mapping[str, Float[np.ndarray, " samples"]],
               outputs: Sequence[str], segments: Sequence[int]) -> Fit:
     """Least squares of every output on its terms, with the coloured-residual covariance of
     the estimates (Bartlett window, Andrews lag)."""
-    theta, res, se, cov = {}, {}, {}, {}
+    theta, res, se, cov, lags = {}, {}, {}, {}, {}
     for c in outputs:
         A = design_matrix(model[c], data)
         check_rank(A, c, model[c])
@@ -82,7 +83,8 @@ def fit_model(model: Model, data: Mapping[str, Float[np.ndarray, " samples"]],
         lag = andrews_lag(r, segments)
         cv = hac_covariance(A, r, xtx_inv, segments, lag) * len(r) / (len(r) - A.shape[1])
         theta[c], res[c], se[c], cov[c] = th, r, np.sqrt(np.maximum(np.diag(cv), 0.0)), cv
-    return Fit({c: list(model[c]) for c in outputs}, theta, res, se, cov)
+        lags[c] = int(lag)
+    return Fit({c: list(model[c]) for c in outputs}, theta, res, se, cov, lags)
 
 
 def _simulate(flight, fit: Fit, aircraft, cfg, sensitivity) -> Simulation:
@@ -91,20 +93,23 @@ def _simulate(flight, fit: Fit, aircraft, cfg, sensitivity) -> Simulation:
                           substeps=cfg.substeps, sensitivity=sensitivity, check_finite=False)
 
 
-def _simulates(aircraft, outputs, cfg) -> bool:
-    """Whether the states are simulated: an aircraft, and a moment model (Cm, or Cl and Cn)."""
+def _simulates(aircraft, outputs, cfg, checks=None) -> bool:
+    """Whether the states are simulated: an aircraft, a moment model (Cm, or Cl and Cn) and
+    (given the checks of :func:`._checks.prepare`) every channel the simulation needs."""
     return (aircraft is not None and cfg.simulate
-            and ("Cm" in outputs or ("Cl" in outputs and "Cn" in outputs)))
+            and ("Cm" in outputs or ("Cl" in outputs and "Cn" in outputs))
+            and (checks is None or checks.simulate))
 
 
 # --- 1. baseline --------------------------------------------------------------------------
 
 
 def fit_baseline(flight: FlightData, model: Model, outputs: Sequence[str],
-                 aircraft: Aircraft | None, cfg: DiscoverConfig) -> Baseline:
+                 aircraft: Aircraft | None, cfg: DiscoverConfig, checks=None) -> Baseline:
     """Step 1 (module docstring)."""
     fit = fit_model(model, flight.channels, outputs, flight.segments)
-    sim = _simulate(flight, fit, aircraft, cfg, True) if _simulates(aircraft, outputs, cfg) else None
+    sim = (_simulate(flight, fit, aircraft, cfg, True)
+           if _simulates(aircraft, outputs, cfg, checks) else None)
     return Baseline(fit, sim)
 
 
@@ -170,10 +175,18 @@ def _form_sentence(c, tt, form) -> str:
 
 
 def _effect_row(found, fit: Fit, threshold: float) -> dict:
+    """The report row of a named term. Its estimate, standard error and t are those of the
+    test in the final model (:func:`._select.final_statistics`: prewhitened GLS with a
+    Newey-West covariance, t = estimate / std_error), named in ``covariance``; the sentence is
+    built from the same fit. ``least_squares``: the term's estimate in the least-squares refit
+    that ``model.json``, the gap and the simulation use, with its own standard error."""
     c, tt = found.coefficient, found.term
     k = fit.model[c].index(tt)
-    base = {term_name(c, u): float(v) for u, v in zip(fit.model[c], fit.theta[c]) if u != tt}
-    est = float(fit.theta[c][k])
+    fin = found.final
+    name = term_name(c, tt)
+    base = {n: v for n, v in fin["base"].items() if n != name}
+    est, se = fin["estimate"], fin["std_error"]
+    lag = (fit.lags or {}).get(c)
     form = found.form or {}
     sentence = term_sentence(c, tt, est, base, form.get("knot"))
     sentence += _form_sentence(c, tt, form)
@@ -186,13 +199,18 @@ def _effect_row(found, fit: Fit, threshold: float) -> dict:
     d = tt.to_dict()
     return {
         "coefficient": c, "kind": tt.kind, "factors": d["factors"], "knot": d.get("knot"),
-        "name": term_name(c, tt), "sentence": sentence, "estimate": est,
-        "aliases": found.aliases, "std_error": float(fit.std_errors[c][k]),
+        "name": name, "sentence": sentence, "estimate": est, "std_error": se,
+        "covariance": fin["covariance"], "gap_reduction": fin["gap_reduction"],
+        "aliases": found.aliases,
+        "least_squares": {"estimate": float(fit.theta[c][k]),
+                          "std_error": float(fit.std_errors[c][k]),
+                          "covariance": ("least squares, Newey-West HAC covariance (Bartlett, "
+                                         f"lag {lag})")},
         "form": form or None, "knot_interval": form.get("knot"),
-        "statistic": {"t": float(found.test["t"]), "threshold": threshold,
-                      "t_white": float(found.t_white), "ar_order": found.test["ar_order"],
-                      "hac_lag": found.test["lag"], "pair": list(found.proposal.pair),
-                      "network_score": found.proposal.score},
+        "statistic": {"t": fin["t"], "threshold": threshold, "t_white": fin["t_white"],
+                      "ar_order": fin["ar_order"], "hac_lag": fin["lag"],
+                      "t_at_selection": float(found.test["t"]),
+                      "pair": list(found.proposal.pair), "network_score": found.proposal.score},
     }
 
 
@@ -249,19 +267,26 @@ def _state_band(flight, sim: Simulation, fit: Fit, states) -> dict[str, np.ndarr
 
 
 def locate_disagreement(flight: FlightData, baseline: Baseline, refitted: Refit,
-                        cfg: DiscoverConfig) -> Disagreement:
-    """Step 4 (module docstring)."""
+                        cfg: DiscoverConfig, margin: int | None = None) -> Disagreement:
+    """Step 4 (module docstring). No window spans a join between segments; the coefficients'
+    windows leave out the first and last ``margin`` samples of every segment (default
+    :func:`._checks.chain_margin` of the flight's preprocessing), which the chain computed
+    with its end formulas. The simulated states restart from the measurement at every
+    segment and need no margin."""
     t, segs = flight.t, flight.segments
     window = max(3, int(round(cfg.window_s / flight.dt)))
+    if margin is None:
+        margin = chain_margin(flight.meta)[0]
 
-    def windows(residual, **noise):
-        return excess_windows(t, residual, segs, window=window, alpha=cfg.window_alpha, **noise)
+    def windows(residual, edge=0, **noise):
+        return excess_windows(t, residual, segs, window=window, alpha=cfg.window_alpha,
+                              edge=edge, **noise)
 
     wins, wins_after, info = [], [], {}
     for c in baseline.fit.model:
         noise = refitted.fit.residuals[c]
-        w0 = windows(baseline.fit.residuals[c], noise=noise)
-        w1 = windows(refitted.fit.residuals[c], noise=noise)
+        w0 = windows(baseline.fit.residuals[c], margin, noise=noise)
+        w1 = windows(refitted.fit.residuals[c], margin, noise=noise)
         info[c] = {k: w0[k] for k in _WINDOW_KEYS}
         info[c]["max_before"], info[c]["max_after"] = w0["max"], w1["max"]
         wins += [{"channel": c, **w} for w in w0["windows"]]
@@ -312,16 +337,25 @@ def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
              config: DiscoverConfig = DiscoverConfig()) -> DiscoverResult:
     """Run the workflow (module docstring) on a flight with CG channels and coefficients.
 
+    Before any work :func:`._checks.prepare` validates the settings, outputs, model and
+    channels, keeps out of the candidates every channel that barely moves above its noise,
+    finds the channels the flight cannot tell apart, and skips the simulation (one note) where
+    the flight lacks a channel it needs (e.g. ``theta``); the coefficient part goes on.
+
     ``aircraft``: needed for the simulation of the states (None: coefficients only).
     ``outputs``: the coefficients to model (default :func:`default_outputs`, or the
     coefficients of ``terms``). ``terms``: a starting model {coefficient: [Term]} (e.g. from
     :func:`aeroderiv_jax.discover.model_from_json`) instead of the linear baseline.
     """
     cfg = config
-    channels = tuple(c for c in cfg.candidate_channels if c in flight and np.ptp(flight[c]) > 0)
-    outputs, model = _checked_model(flight, outputs, terms, channels)
-    baseline = fit_baseline(flight, model, outputs, aircraft, cfg)
+    # every setting, channel and the simulation's inputs are checked before any work
+    outputs, model, _varying, checks = prepare(flight, aircraft, outputs, terms, cfg)
+    channels = checks.candidates
+    baseline = fit_baseline(flight, model, outputs, aircraft, cfg, checks)
     naming = name_effects(flight, baseline, channels, cfg)
     refitted = refit(flight, baseline, naming, aircraft, cfg)
-    disagreement = locate_disagreement(flight, baseline, refitted, cfg)
-    return DiscoverResult(flight, outputs, channels, cfg, baseline, naming, refitted, disagreement)
+    if checks.simulation_note:
+        refitted = refitted._replace(notes=[checks.simulation_note] + list(refitted.notes))
+    disagreement = locate_disagreement(flight, baseline, refitted, cfg, checks.margin)
+    return DiscoverResult(flight, outputs, channels, cfg, baseline, naming, refitted, disagreement,
+                          checks)
