@@ -1,7 +1,7 @@
 """``aeroderiv simulate``: a simulated flight test with a known truth, written as the project CSV.
 
     aeroderiv simulate -o flight.csv [--seed N] [--noise attas|none|NOISE.json]
-        [--noise-scale X] [--extra-terms TERMS.json] [--manoeuvres elv,ail,rud] [--force]
+        [--noise-scale X] [--extra-terms TERMS.json] [--manoeuvres elv,ail,rud|stall] [--force]
 
 writes ``flight.csv`` (true CG channels, raw sensor channels, ``<name>_true``) and the sidecar
 ``flight.json`` (segments, aircraft, truth derivatives, extra terms, biases, trim, provenance).
@@ -40,13 +40,18 @@ def register(subparsers) -> None:
     p.add_argument("--extra-terms", metavar="TERMS.json",
                    help="hidden aerodynamic terms to add: a JSON list of {\"coefficient\": \"Cl\", "
                    "\"kind\": \"term\"|\"break\", \"factors\": {\"beta\": 1, \"alpha\": 1}, "
-                   "[\"knot\": {\"da\": 0.05},] \"value\": 0.5}")
+                   "[\"knot\": {\"da\": 0.05},] \"value\": 0.5}, or a Kirchhoff flow separation "
+                   "{\"coefficient\": \"CL\"|\"Cm\"|\"CD\", \"kind\": \"separation\", \"value\": A, "
+                   "\"parameters\": {\"alpha_star\": rad, \"a1\": 1/rad, \"tau2\": s, \"tau1\": s}} "
+                   "(entries with equal parameters share one separation state)")
     p.add_argument("--manoeuvres", default="elv,ail,rud", metavar="LIST",
                    help="comma-separated manoeuvres among elv (3-2-1-1 elevator, 25 s), "
-                   "ail (bank-to-bank, 30 s), rud (rudder doublet, 30 s); default elv,ail,rud")
+                   "ail (bank-to-bank, 30 s), rud (rudder doublet, 30 s), stall (quasi-steady "
+                   "stall approach, 65 s: fly it from --V 90); default elv,ail,rud")
     p.add_argument("--aircraft", metavar="AIRCRAFT.json",
                    help="aircraft description (default: the ATTAS preset)")
-    p.add_argument("--V", type=float, default=130.5, help="trim airspeed, m/s (default 130.5)")
+    p.add_argument("--V", type=float, default=None,
+                   help="trim airspeed, m/s (default 130.5; 90 when the only manoeuvre is stall)")
     p.add_argument("--rho", type=float, default=0.730, help="air density, kg/m^3 (default 0.730)")
     p.add_argument("--lateral-trim", choices=("bank", "sideslip"), default="bank",
                    help="free lateral trim variable: bank angle at zero sideslip (default) or "
@@ -101,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
 
     names = [n.strip() for n in args.manoeuvres.split(",") if n.strip()]
     manoeuvres = manoeuvres_by_name(names)
+    if args.V is None:
+        args.V = 90.0 if names == ["stall"] else 130.5
 
     flight = simulate_flight(aircraft, None, manoeuvres, noise, args.seed, terms, V=args.V,
                              rho=args.rho, lateral_trim=args.lateral_trim,

@@ -29,6 +29,10 @@ Inputs alpha (rad), alphadot (rad/s: the 8-point derivative of the Spencer-smoot
 channel 31 when the data have it; otherwise V / a with the speed of sound a of the ISA
 troposphere at the density rho = 2 qbar / V^2 (on fAttas_qst01 that Mach is 2.5-3% below
 the recorded one - a 2-5 K warmer day than standard; see :func:`stall_data`).
+
+:func:`separation_model` is the same separation on top of any attached-flow model linear in
+its parameters, with times in seconds and free amplitudes per coefficient: the form the
+discovery workflow estimates (:mod:`aeroderiv_jax.discover._separation`).
 """
 
 from __future__ import annotations
@@ -44,7 +48,8 @@ from ..aircraft import ATTAS, Aircraft
 from ._model import OemData, OemModel, check_finite_channels, oem_data, selected_segments
 
 __all__ = ["stall_kirchhoff", "stall_kirchhoff_lag", "stall_data", "stall_data_from_record",
-           "likelihood_ratio", "STALL_INPUTS", "STALL_OUTPUTS", "ASPECT_RATIO"]
+           "likelihood_ratio", "separation_model", "STALL_INPUTS", "STALL_OUTPUTS",
+           "ASPECT_RATIO", "SEPARATION_START"]
 
 ASPECT_RATIO = 7.22
 STALL_INPUTS = ("alpha", "alphadot", "q", "V", "de", "mach")
@@ -143,6 +148,96 @@ def stall_kirchhoff_lag(aircraft: Aircraft = ATTAS, start: dict | None = None) -
     return OemModel("stall_kirchhoff_lag", states=("X",), inputs=STALL_INPUTS,
                     outputs=STALL_OUTPUTS, start=s, state=state, output=output,
                     doc=stall_kirchhoff_lag.__doc__)
+
+
+SEPARATION_START = {"alpha_star": 0.28, "a1": 30.0, "tau2": 0.5}
+SEPARATION_TAU1_START = 0.2
+
+
+def _separation_functions(outputs: tuple, names: tuple, lag: bool):
+    """state, output of :func:`separation_model` for a layout (compiled once per layout)."""
+    key = ("separation", outputs, names, lag)
+    if key in _FUNCS:
+        return _FUNCS[key]
+    index = [[2 + sum(len(n) for n in names[:i]) + j for j in range(len(names[i]))]
+             for i in range(len(outputs))]
+
+    def arg(u, th):
+        alpha, alphadot = u[0], u[1]
+        return alpha - jnp.where(alphadot < 0, th["tau2"] * alphadot, 0.0)
+
+    def coefficients(X, sqrtX, u, th):
+        alpha, out = u[0], []
+        for c, ns, ix in zip(outputs, names, index):
+            y = 0.0
+            for n, i in zip(ns, ix):
+                y = y + th[n] * u[i]
+            amp = th[f"{c}_separation"]
+            y = y + (amp * alpha * (((1.0 + sqrtX) / 2.0) ** 2 - 1.0) if c == "CL"
+                     else amp * (1.0 - X))
+            out.append(y)
+        return jnp.stack(out)
+
+    if lag:
+        def state(x, u, th):
+            X0, _ = _x0(arg(u, th), th)
+            return jnp.stack([(X0 - x[0]) / th["tau1"]])
+
+        def output(x, u, th):
+            return coefficients(x[0], jnp.sqrt(jnp.maximum(x[0], 0.0)), u, th)
+    else:
+        def state(x, u, th):
+            return jnp.zeros(0, dtype=u.dtype)
+
+        def output(x, u, th):
+            X, logX = _x0(arg(u, th), th)
+            return coefficients(X, jnp.exp(0.5 * logX), u, th)
+
+    _FUNCS[key] = (state, output)
+    return _FUNCS[key]
+
+
+def separation_model(regressors, *, lag: bool = False, start: dict | None = None,
+                     fixed=()) -> OemModel:
+    """Kirchhoff flow separation on top of an attached-flow model linear in its parameters,
+    with the times in SECONDS (the discovery workflow's form; :func:`stall_kirchhoff` is
+    FVSysID's fixed TC27 model with times in cbar/V):
+
+        X = X0(alpha - tau2 alphadot) on the down-stroke (alphadot < 0), X0(alpha) otherwise,
+        X0(a) = 1/2 [1 - tanh(a1 (a - alpha_star))]     (``lag``: tau1 Xdot + X = X0(...))
+        CL = sum_j CL_j phi_j + CL_separation alpha [((1 + sqrt X)/2)^2 - 1]
+        Cm = sum_j Cm_j phi_j + Cm_separation (1 - X),   CD likewise
+
+    ``regressors``: {output: (parameter names, ...)} in output order, e.g. ``{"CL": ("CL_0",
+    "CL_alpha"), "Cm": ("Cm_0", "Cm_alpha", "Cm_q", "Cm_de")}``; each parameter multiplies
+    the input of the same name (its regressor phi_j, e.g. 1 or alpha). Inputs: alpha,
+    alphadot, then the regressors in that order; outputs: the keys of ``regressors`` (CL,
+    Cm, CD). Parameters: the regressors' names, ``<output>_separation`` per output, alpha_star
+    (rad), a1 (1/rad), tau2 (s), and with ``lag`` tau1 (s; one state X, x0 from the data).
+    ``start``: start values (the others: 0 for the regressors and amplitudes,
+    :data:`SEPARATION_START`); ``fixed``: names held at their start values."""
+    outputs = tuple(regressors)
+    bad = [c for c in outputs if c not in ("CL", "Cm", "CD")]
+    if bad or not outputs:
+        raise AeroderivError(f"separation_model: outputs must be among CL, Cm, CD, got {outputs}")
+    names = tuple(tuple(str(n) for n in regressors[c]) for c in outputs)
+    flat = [n for ns in names for n in ns]
+    if len(set(flat)) != len(flat):
+        raise AeroderivError(f"separation_model: parameter names repeat in {names}")
+    st = {n: 0.0 for n in flat}
+    st.update({f"{c}_separation": 0.0 for c in outputs})
+    st.update(SEPARATION_START)
+    if lag:
+        st["tau1"] = SEPARATION_TAU1_START
+    for k, v in (start or {}).items():
+        if k not in st:
+            raise AeroderivError(f"separation_model: start names unknown parameter {k!r}")
+        st[k] = float(v)
+    state, output = _separation_functions(outputs, names, bool(lag))
+    return OemModel("separation" + ("_lag" if lag else ""), states=("X",) if lag else (),
+                    inputs=("alpha", "alphadot", *flat), outputs=outputs, start=st,
+                    state=state, output=output, fixed=frozenset(fixed),
+                    doc=separation_model.__doc__)
 
 
 def isa_mach(V, rho) -> np.ndarray:

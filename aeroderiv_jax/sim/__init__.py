@@ -5,16 +5,20 @@ The ATTAS twin (:func:`attas_aero`) uses Table 2's EEM lateral derivatives of th
 EEM longitudinal fits on the same records; :func:`simulate_flight` flies the paper's 85 s
 sequence (elevator 3-2-1-1, bank-to-bank, rudder doublet) from trim and returns both the true
 CG channels and the raw sensor signals. Hidden effects are :class:`Term` s added to a
-coefficient (:class:`ExtraTerm`, :func:`parse_extra_terms`).
+coefficient (:class:`ExtraTerm`, :func:`parse_extra_terms`) and Kirchhoff flow separation with a
+separation state (:class:`Separation`, entries of kind "separation"; :func:`stall_approach` flies
+a quasi-steady stall approach).
 
 * aerodynamic models: :func:`linear_model`, :func:`attas_aero`, :data:`ATTAS_DERIVATIVES`,
   :func:`with_extra_terms`, :func:`body_coefficients`;
 * terms: :class:`Term`, :func:`term`, :class:`ExtraTerm`, :func:`extra_term`,
-  :func:`parse_extra_terms`;
+  :func:`parse_extra_terms`; flow separation: :class:`Separation`, :class:`SeparationTerm`,
+  :func:`separation_term`;
 * equations of motion: :func:`state_derivative`, :func:`rk4_step`, :func:`simulate`,
   :func:`simulate_many`, :func:`sample_outputs`, :func:`trim`;
 * manoeuvres: :class:`Manoeuvre`, :func:`paper_sequence`, :func:`multistep_3211`,
-  :func:`bank_to_bank`, :func:`rudder_doublet`, :func:`manoeuvres_by_name`;
+  :func:`bank_to_bank`, :func:`rudder_doublet`, :func:`stall_approach`,
+  :func:`manoeuvres_by_name`;
 * noise: :class:`NoiseSpec`, :data:`ATTAS_NOISE`, :func:`coloured_noise`,
   :func:`coefficient_noise`, :func:`add_coefficient_noise`;
 * flights: :func:`simulate_flight`.
@@ -38,10 +42,14 @@ from ._manoeuvres import manoeuvres_by_name as manoeuvres_by_name
 from ._manoeuvres import multistep_3211 as multistep_3211
 from ._manoeuvres import paper_sequence as paper_sequence
 from ._manoeuvres import rudder_doublet as rudder_doublet
+from ._manoeuvres import stall_approach as stall_approach
 from ._noise import ATTAS_NOISE as ATTAS_NOISE
 from ._noise import NoiseSpec as NoiseSpec
 from ._noise import coefficient_noise as coefficient_noise
 from ._noise import coloured_noise as coloured_noise
+from ._separation import Separation as Separation
+from ._separation import SeparationTerm as SeparationTerm
+from ._separation import separation_term as separation_term
 from ._terms import ExtraTerm as ExtraTerm
 from ._terms import Term as Term
 from ._terms import extra_term as extra_term

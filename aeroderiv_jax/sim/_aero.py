@@ -26,7 +26,9 @@ CL_alpha alpha), not alpha relative to trim.
 Extra terms (:class:`~aeroderiv_jax.sim._terms.ExtraTerm`: a :class:`~aeroderiv_jax.sim._terms.Term`
 placed in one coefficient with a value) hide effects that the linear model lacks, for the
 discovery workflow: a product of powers of channels, or a slope change beyond a knot
-(:mod:`._terms`).
+(:mod:`._terms`); and Kirchhoff flow separation (:mod:`._separation`), an effect with a state:
+it reads the angle-of-attack rate ``flow["alphadot"]`` and, when it lags, its separation point
+from ``flow["aero_states"]``, both supplied by the equations of motion (:mod:`._eom`).
 
 The models are JAX pytrees whose numbers (derivatives, term values) are leaves, so a jitted
 simulation is compiled once for all values, and they can be differentiated with respect to them.
@@ -46,6 +48,7 @@ import numpy as np
 
 from .._errors import AeroderivError
 from .._keys import derivative_key, short_channel
+from ._separation import SeparationTerm, group_separations
 from ._terms import parse_extra_terms, term_value
 
 __all__ = [
@@ -60,7 +63,13 @@ __all__ = [
     "linear_model",
     "attas_aero",
     "with_extra_terms",
+    "extra_term_dicts",
     "body_coefficients",
+    "aero_state_count",
+    "needs_alphadot",
+    "alphadot_in_coefficients",
+    "aero_state_rates",
+    "aero_steady_states",
 ]
 
 AeroModel = Callable[[dict, dict], dict]
@@ -183,12 +192,40 @@ def _cell(key: str) -> tuple[int, int]:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class AugmentedAero:
-    """A base model plus extra terms. Terms on CD/CL and on CX/CZ are both honoured: the base
-    output is completed to all eight coefficients, CD/CL terms are added and carried to CX/CZ,
-    then CX/CZ terms are added and carried back to CD/CL."""
+    """A base model plus extra terms and flow separations. Terms on CD/CL and on CX/CZ are both
+    honoured: the base output is completed to all eight coefficients, CD/CL terms (and the
+    separations' increments of CL, CD and Cm) are added and carried to CX/CZ, then CX/CZ terms
+    are added and carried back to CD/CL.
+
+    A separation (:class:`~aeroderiv_jax.sim._separation.Separation`) reads ``flow["alphadot"]``
+    (0 when absent) and, when it lags, its state from ``flow["aero_states"]`` (the lagging
+    separations in order): the equations of motion provide both (:mod:`._eom`)."""
 
     base: object
     terms: tuple
+    separations: tuple = ()
+
+    def separation_points(self, flow: Mapping) -> list:
+        """(X, sqrt X) of every separation at ``flow``."""
+        out, k = [], 0
+        alphadot = flow.get("alphadot", jnp.zeros_like(flow["alpha"]))
+        for sep in self.separations:
+            if sep.lag:
+                X = flow["aero_states"][k]
+                k += 1
+                out.append((X, jnp.sqrt(jnp.maximum(X, 0.0))))
+            else:
+                out.append(sep.point(sep.argument(flow["alpha"], alphadot)))
+        return out
+
+    def alphadot_lift(self, flow: Mapping):
+        """The part of CL that depends on alphadot: the CL increments of the separations
+        without lag (their X reads ``flow["alphadot"]``)."""
+        out = jnp.zeros_like(flow["alpha"])
+        for sep, (X, sqrtX) in zip(self.separations, self.separation_points(flow)):
+            if not sep.lag and "CL" in sep.coefficients:
+                out = out + sep.increments(X, sqrtX, flow["alpha"])["CL"]
+        return out
 
     def __call__(self, flow: Mapping, controls: Mapping) -> dict:
         x = {**flow, **controls}
@@ -196,6 +233,12 @@ class AugmentedAero:
         c = body_coefficients(self.base(flow, controls), alpha)
         stab = {"CD": c["CD"], "CL": c["CL"]}
         rest = {k: c[k] for k in ("CY", "Cl", "Cm", "Cn")}
+        for sep, (X, sqrtX) in zip(self.separations, self.separation_points(flow)):
+            for name, inc in sep.increments(X, sqrtX, alpha).items():
+                if name in stab:
+                    stab[name] = stab[name] + inc
+                else:
+                    rest[name] = rest[name] + inc
         for t in self.terms:
             if t.coefficient in stab:
                 stab[t.coefficient] = stab[t.coefficient] + term_value(t, x)
@@ -218,13 +261,56 @@ def _as_pytree(aero):
 
 
 def with_extra_terms(aero: AeroModel, terms) -> AeroModel:
-    """``aero`` plus the extra terms (a list of dicts or :class:`ExtraTerm`); unchanged if none."""
-    terms = parse_extra_terms(terms)
-    if not terms:
+    """``aero`` plus the extra terms (a list of dicts, :class:`ExtraTerm` or separation
+    entries, :mod:`._separation`); unchanged if none."""
+    parsed = parse_extra_terms(terms)
+    if not parsed:
         return aero
+    seps = [t for t in parsed if isinstance(t, SeparationTerm)]
+    terms = tuple(t for t in parsed if not isinstance(t, SeparationTerm))
     if isinstance(aero, AugmentedAero):
-        return AugmentedAero(aero.base, aero.terms + terms)
-    return AugmentedAero(_as_pytree(aero), terms)
+        seps = [t for s in aero.separations for t in s.terms()] + seps
+        return AugmentedAero(aero.base, aero.terms + terms, group_separations(seps))
+    return AugmentedAero(_as_pytree(aero), terms, group_separations(seps))
+
+
+def extra_term_dicts(aero) -> list[dict]:
+    """The JSON form of a model's extra terms and separations (empty for a plain model)."""
+    if not isinstance(aero, AugmentedAero):
+        return []
+    return [t.to_dict() for t in aero.terms] + [d for s in aero.separations for d in s.to_dicts()]
+
+
+def aero_state_count(aero) -> int:
+    """How many states the aerodynamic model adds to the equations of motion (the lagging
+    separations); 0 for a model without."""
+    if isinstance(aero, AugmentedAero):
+        return sum(1 for s in aero.separations if s.lag)
+    return 0
+
+
+def needs_alphadot(aero) -> bool:
+    """Whether the model reads alphadot (it has a separation)."""
+    return isinstance(aero, AugmentedAero) and bool(aero.separations)
+
+
+def alphadot_in_coefficients(aero) -> bool:
+    """Whether the coefficients depend on alphadot (a separation without lag): the equations
+    of motion then solve alphadot = f(coefficients(alphadot))."""
+    return isinstance(aero, AugmentedAero) and any(not s.lag for s in aero.separations)
+
+
+def aero_state_rates(aero, flow: Mapping):
+    """d/dt of the model's states (:func:`aero_state_count` of them) at ``flow`` (with
+    ``alphadot`` and ``aero_states``)."""
+    lagging = [s for s in aero.separations if s.lag]
+    return jnp.stack([s.rate(flow["aero_states"][k], flow["alpha"], flow["alphadot"])
+                      for k, s in enumerate(lagging)])
+
+
+def aero_steady_states(aero, alpha):
+    """The model's states in steady flight at ``alpha`` (alphadot = 0): X = X0(alpha)."""
+    return jnp.stack([s.point(alpha)[0] for s in aero.separations if s.lag])
 
 
 def linear_model(derivs: Mapping[str, float], extra_terms=None) -> AeroModel:

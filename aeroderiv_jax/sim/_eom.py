@@ -31,6 +31,11 @@ Sensors (used in reverse by the coefficient preprocessing):
 * accelerometer at r_acc: the specific force a_cg + domega/dt x r_acc + omega x (omega x r_acc),
   where a_cg = (F_aero + F_thrust) / m is the specific force at the CG (channels ax, ay, az).
 
+An aerodynamic model with Kirchhoff flow separation (:mod:`._separation`) reads the angle-of-
+attack rate alphadot = (u wdot - w udot) / (u^2 + w^2) of these equations (solved for, where the
+coefficients depend on it) and may add states after the twelve (the lagging separation points,
+x[12:], with their own first-order equations).
+
 The integrator is the classical fourth-order Runge-Kutta method in a ``lax.scan``; controls and
 thrust are given at the sample times and linearly interpolated between them; ``substeps`` RK4
 steps are taken per sample interval.
@@ -47,7 +52,8 @@ import numpy as np
 
 from .._errors import AeroderivError
 from ..aircraft import Aircraft
-from ._aero import _as_pytree, body_coefficients
+from ._aero import (_as_pytree, aero_state_count, aero_state_rates, alphadot_in_coefficients,
+                    body_coefficients, needs_alphadot)
 
 __all__ = [
     "STATE_NAMES",
@@ -111,12 +117,13 @@ def flow_variables(acp: AircraftParams, x) -> dict:
                 rstar=r * acp.span / (2 * V))
 
 
-def forces_and_moments(acp: AircraftParams, aero, x, u, thrust, rho) -> dict:
+def forces_and_moments(acp: AircraftParams, aero, x, u, thrust, rho, flow=None) -> dict:
     """Body-axis forces and moments about the CG, with the coefficients and flow variables.
 
-    ``u`` = (da, de, dr) rad, ``thrust`` = (left, right) N.
+    ``u`` = (da, de, dr) rad, ``thrust`` = (left, right) N; ``flow``: the flow variables when
+    already computed (with ``alphadot`` and ``aero_states`` for a model with a separation).
     """
-    flow = flow_variables(acp, x)
+    flow = flow_variables(acp, x) if flow is None else flow
     controls = dict(da=u[0], de=u[1], dr=u[2])
     coefs = body_coefficients(aero(flow, controls), flow["alpha"])
     qbar = 0.5 * rho * flow["V"] ** 2
@@ -133,8 +140,68 @@ def forces_and_moments(acp: AircraftParams, aero, x, u, thrust, rho) -> dict:
                 f_thrust=f_thrust, m_thrust=m_thrust)
 
 
-def _derivative_and_outputs(acp, aero, x, u, thrust, rho, g):
-    fm = forces_and_moments(acp, aero, x, u, thrust, rho)
+_ALPHADOT_NEWTON = 8  # Newton steps on alphadot = f(coefficients(alphadot)), from f(0)
+
+
+def _alphadot(x, xdot):
+    """d/dt atan2(w, u) = (u wdot - w udot) / (u^2 + w^2)."""
+    u, w = x[0], x[2]
+    return (u * xdot[2] - w * xdot[0]) / (u * u + w * w)
+
+
+def _derivative_and_outputs(acp, aero, x, u, thrust, rho, g, alphadot=None):
+    """dx/dt with the forces; for a model with a separation (:mod:`._separation`) also the
+    angle-of-attack rate it reads and the rates of its states (x[12:]). ``alphadot``: the rate
+    the separation reads, when given (trim: 0, steady flight), instead of the one solved for."""
+    if not needs_alphadot(aero):
+        return _rigid_body(acp, aero, x, None, u, thrust, rho, g)
+    flow = flow_variables(acp, x)
+    k = aero_state_count(aero)
+    if k:
+        flow["aero_states"] = x[12:12 + k]
+    if alphadot is not None:
+        flow["alphadot"] = jnp.asarray(alphadot, dtype=flow["alpha"].dtype)
+        xdot, fm, spec, wdot = _rigid_body(acp, aero, x, flow, u, thrust, rho, g)
+        if k:
+            xdot = jnp.concatenate([xdot, aero_state_rates(aero, flow)])
+        return xdot, fm, spec, wdot
+
+    def rigid(y):
+        return _rigid_body(acp, aero, x, {**flow, "alphadot": y}, u, thrust, rho, g)
+
+    zero = jnp.zeros_like(flow["alpha"])
+    y0 = _alphadot(x, rigid(zero)[0])
+    y = y0
+    if alphadot_in_coefficients(aero):
+        # the rigid-body equations give alphadot = A - qbar S CL / (m V cos beta), A free of the
+        # aerodynamic coefficients (CD acts along the airspeed, CY and the moments not in the
+        # x-z force balance), so alphadot = y0 - k (CL(alphadot) - CL(0)): a scalar equation in
+        # CL alone. CL(y) is constant for y >= 0 (no hysteresis on the up-stroke), so y0 >= 0 is
+        # the root; otherwise the root is negative, where y - y0 + k (CL(y) - CL(0)) increases
+        # with slope >= 1 (the lift loss grows with the down-stroke rate, for a positive lift
+        # amplitude): Newton steps from y0, kept <= 0.
+        gain = 0.5 * rho * flow["V"] * acp.S / (acp.mass * jnp.cos(flow["beta"]))
+
+        def lift(yy):  # the only part of CL that depends on alphadot
+            return aero.alphadot_lift({**flow, "alphadot": yy})
+
+        cl0 = lift(zero)
+
+        def newton(_, yy):
+            r, dr = jax.jvp(lambda z: z - y0 + gain * (lift(z) - cl0), (yy,), (jnp.ones_like(yy),))
+            return jnp.minimum(yy - r / dr, 0.0)
+
+        y = jnp.where(y0 >= 0, y0, jax.lax.fori_loop(0, _ALPHADOT_NEWTON, newton,
+                                                     jnp.minimum(y0, 0.0)))
+    flow["alphadot"] = y
+    xdot, fm, spec, wdot = _rigid_body(acp, aero, x, flow, u, thrust, rho, g)
+    if k:
+        xdot = jnp.concatenate([xdot, aero_state_rates(aero, flow)])
+    return xdot, fm, spec, wdot
+
+
+def _rigid_body(acp, aero, x, flow, u, thrust, rho, g):
+    fm = forces_and_moments(acp, aero, x, u, thrust, rho, flow)
     vel, omega = x[0:3], x[3:6]
     phi, theta, psi = x[6], x[7], x[8]
     sphi, cphi, sth, cth = jnp.sin(phi), jnp.cos(phi), jnp.sin(theta), jnp.cos(theta)
@@ -161,9 +228,11 @@ def _derivative_and_outputs(acp, aero, x, u, thrust, rho, g):
     return xdot, fm, spec, wdot
 
 
-def state_derivative(acp: AircraftParams, aero, x, u, thrust, rho, g=G0):
-    """dx/dt of the equations of motion (module docstring) for one state, controls, thrust."""
-    return _derivative_and_outputs(acp, aero, x, u, thrust, rho, g)[0]
+def state_derivative(acp: AircraftParams, aero, x, u, thrust, rho, g=G0, alphadot=None):
+    """dx/dt of the equations of motion (module docstring) for one state, controls, thrust.
+    ``alphadot``: for a model with a separation, the angle-of-attack rate it reads (default:
+    the rate of these equations, solved for)."""
+    return _derivative_and_outputs(acp, aero, x, u, thrust, rho, g, alphadot)[0]
 
 
 _RK4_C = (0.0, 0.5, 0.5, 1.0)  # stage times (fractions of the step) = stage weights a_i
@@ -213,7 +282,7 @@ def _simulate_jit(acp, aero, controls, thrust, x0, dt, rho, g, substeps):
     return jnp.concatenate([x0[None], xs], axis=0)
 
 
-def _check_inputs(controls, thrust, x0, dt, substeps):
+def _check_inputs(controls, thrust, x0, dt, substeps, n_aero=0):
     controls = jnp.asarray(controls, dtype=float)
     thrust = jnp.asarray(thrust, dtype=float)
     x0 = jnp.asarray(x0, dtype=float)
@@ -224,8 +293,11 @@ def _check_inputs(controls, thrust, x0, dt, substeps):
         raise AeroderivError(
             f"thrust: expected shape {controls.shape[:-1] + (2,)} (left, right), got {thrust.shape}"
         )
-    if x0.shape != controls.shape[:-2] + (len(STATE_NAMES),):
-        raise AeroderivError(f"x0: expected shape {controls.shape[:-2] + (12,)}, got {x0.shape}")
+    n_x = len(STATE_NAMES) + int(n_aero)
+    if x0.shape != controls.shape[:-2] + (n_x,):
+        raise AeroderivError(f"x0: expected shape {controls.shape[:-2] + (n_x,)}, got {x0.shape}"
+                             + (f" (12 rigid-body states and {n_aero} of the aerodynamic model)"
+                                if n_aero else ""))
     if controls.shape[-2] < 1:
         raise AeroderivError("controls: need at least one sample")
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
@@ -241,7 +313,8 @@ def simulate(aircraft, aero, controls, thrust, x0, *, dt=0.04, rho=0.730, subste
     ``controls``: samples x 3 (da, de, dr, rad); ``thrust``: samples x 2 (left, right engine, N);
     both linearly interpolated between samples. ``substeps`` RK4 steps per sample interval dt.
     """
-    controls, thrust, x0 = _check_inputs(controls, thrust, x0, dt, substeps)
+    aero = _as_pytree(aero)
+    controls, thrust, x0 = _check_inputs(controls, thrust, x0, dt, substeps, aero_state_count(aero))
     if controls.ndim != 2:
         raise AeroderivError("simulate: one run at a time (use simulate_many for a batch)")
     return _simulate_jit(aircraft_params(aircraft), _as_pytree(aero), controls, thrust, x0,
@@ -256,7 +329,8 @@ def _simulate_many_jit(acp, aero, controls, thrust, x0, dt, rho, g, substeps):
 
 def simulate_many(aircraft, aero, controls, thrust, x0, *, dt=0.04, rho=0.730, substeps=2, g=G0):
     """:func:`simulate` over a leading batch axis (runs x samples x ..., one compilation)."""
-    controls, thrust, x0 = _check_inputs(controls, thrust, x0, dt, substeps)
+    aero = _as_pytree(aero)
+    controls, thrust, x0 = _check_inputs(controls, thrust, x0, dt, substeps, aero_state_count(aero))
     if controls.ndim != 3:
         raise AeroderivError("simulate_many: controls must be runs x samples x 3")
     return _simulate_many_jit(aircraft_params(aircraft), _as_pytree(aero), controls, thrust, x0,
@@ -275,6 +349,10 @@ def _outputs_one(acp, aero, x, u, thrust, rho, g):
     out.update(da=u[0], de=u[1], dr=u[2], qbar=fm["qbar"], rho=rho * jnp.ones_like(fm["qbar"]),
                ax=spec[0], ay=spec[1], az=spec[2])
     out.update(fm["coefs"])
+    if "alphadot" in flow:  # a model with a separation: the rate it read and its points
+        out["alphadot"] = flow["alphadot"]
+        for i, (X, _) in enumerate(aero.separation_points(flow)):
+            out["X_separation" + (f"_{i + 1}" if i else "")] = X
     out.update(alpha_nb=jnp.arctan2(vel_nb[2], vel_nb[0]), beta_nb=jnp.arcsin(vel_nb[1] / V_nb),
                V_nb=V_nb, ax_acc=acc[0], ay_acc=acc[1], az_acc=acc[2],
                thrust_l=thrust[0], thrust_r=thrust[1],
@@ -296,9 +374,11 @@ def sample_outputs(aircraft, aero, states, controls, thrust, *, rho=0.730, g=G0)
     states = jnp.asarray(states, dtype=float)
     controls = jnp.asarray(controls, dtype=float)
     thrust = jnp.asarray(thrust, dtype=float)
-    if states.ndim != 2 or states.shape[1] != len(STATE_NAMES):
-        raise AeroderivError(f"states: expected shape (samples, 12), got {states.shape}")
+    aero = _as_pytree(aero)
+    n_x = len(STATE_NAMES) + aero_state_count(aero)
+    if states.ndim != 2 or states.shape[1] != n_x:
+        raise AeroderivError(f"states: expected shape (samples, {n_x}), got {states.shape}")
     if controls.shape != (states.shape[0], 3) or thrust.shape != (states.shape[0], 2):
         raise AeroderivError("sample_outputs: controls (samples, 3) and thrust (samples, 2) needed")
-    return _outputs_jit(aircraft_params(aircraft), _as_pytree(aero), states, controls, thrust,
+    return _outputs_jit(aircraft_params(aircraft), aero, states, controls, thrust,
                         float(rho), float(g))

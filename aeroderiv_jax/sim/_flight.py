@@ -7,7 +7,9 @@ Channels of the FlightData that :func:`simulate_flight` returns (SI units):
   included: about (0, 0, -g) in level flight), and the coefficients CX, CY, CZ (body axes), CD, CL
   (stability axes), Cl, Cm, Cn (about the aerodynamic reference point; Cl, Cn on the aircraft's
   lateral reference length). Also pdot, qdot, rdot (rad/s^2) and h (m above the start of each
-  segment).
+  segment). With a flow separation (:mod:`._separation`) also alphadot (rad/s, the true rate
+  of alpha that the separation read) and X_separation (its separation point; X_separation_2 ...
+  for more than one).
 * Every channel a sensor delivers holds the MEASURED signal (truth + bias + noise as the
   :class:`NoiseSpec` says; identical to the truth for channels it does not name): the raw sensor
   channels alpha_nb, beta_nb, V_nb (noseboom), ax_acc, ay_acc, az_acc (accelerometer), p, q, r
@@ -34,7 +36,8 @@ import numpy as np
 from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
 from ..flight import FlightData
-from ._aero import AugmentedAero, LinearAero, attas_aero, with_extra_terms
+from ._aero import (AugmentedAero, LinearAero, aero_state_count, aero_steady_states, attas_aero,
+                    extra_term_dicts, with_extra_terms)
 from ._eom import G0, sample_outputs, simulate_many
 from ._manoeuvres import Manoeuvre, paper_sequence
 from ._noise import ATTAS_NOISE, MEASURED_CHANNELS, NoiseSpec, apply_noise, coefficient_noise
@@ -104,7 +107,10 @@ def simulate_manoeuvres(aircraft: Aircraft, aero, manoeuvres, trimmed, *, subste
 
     controls = np.stack([pad(trimmed.controls[None, :] + m.controls) for m in manoeuvres])
     thrust = np.stack([pad(trimmed.thrust[None, :] + m.thrust) for m in manoeuvres])
-    x0 = np.repeat(trimmed.state[None, :], len(manoeuvres), axis=0)
+    x_trim = np.asarray(trimmed.state)
+    if aero_state_count(aero):  # the separation points of the trimmed flight (steady)
+        x_trim = np.concatenate([x_trim, np.asarray(aero_steady_states(aero, trimmed.alpha))])
+    x0 = np.repeat(x_trim[None, :], len(manoeuvres), axis=0)
     states = simulate_many(aircraft, aero, controls, thrust, x0, dt=dt, rho=trimmed.rho,
                            substeps=substeps, g=g)
     states = np.concatenate([np.asarray(states[i, : n[i]]) for i in range(len(n))])
@@ -145,10 +151,12 @@ def simulate_flight(aircraft: Aircraft = ATTAS, aero=None, manoeuvres: Sequence[
     dt = float(np.median(np.diff(t)))
     measured, biases = apply_noise(truth, noise, jax.random.PRNGKey(int(seed)), dt, segments)
     channels = {k: truth[k] for k in TRUTH_CHANNELS}
+    channels.update({k: v for k, v in truth.items()  # a separation's alphadot and points
+                     if k == "alphadot" or k.startswith("X_separation")})
     for ch in MEASURED_CHANNELS:
         channels[ch] = np.asarray(measured.get(ch, truth[ch]))
         channels[f"{ch}_true"] = truth[ch]
-    terms = [tm.to_dict() for tm in aero.terms] if isinstance(aero, AugmentedAero) else []
+    terms = extra_term_dicts(aero)
     meta = {
         "source": "aeroderiv_jax.sim.simulate_flight",
         "truth": truth_derivatives(aero),

@@ -19,6 +19,9 @@ set, ``$AERODERIV_ATTAS_DIR``):
 
 :func:`paper_sequence` strings the three together as the paper's 85 s record: Elv 25 s, Ail 30 s,
 Rud 30 s, starting at 0, 50.08 and 110.16 s like the records (time jumps between segments).
+:func:`stall_approach` is a quasi-steady stall approach (slow elevator pull beyond the stall and
+back, elevator doublets at several angles of attack on both strokes), for a hidden flow
+separation (:mod:`._separation`).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ __all__ = [
     "bank_to_bank_series",
     "rudder_doublet",
     "paper_sequence",
+    "stall_approach",
     "MANOEUVRES",
     "manoeuvres_by_name",
 ]
@@ -182,14 +186,89 @@ def rudder_doublet(*, amplitude: float = np.deg2rad(-3.5), width: float = 0.95, 
     return Manoeuvre("rud", t, controls, np.zeros((t.size, 2)))
 
 
+def stall_approach(*, peak: float = np.deg2rad(-10.0), levels: Sequence[float] = (0.45, 0.75,
+                   1.0), rate: float = np.deg2rad(0.55), pause: float = 4.0,
+                   doublet: float = np.deg2rad(1.0), width: float = 0.8, hold: float = 0.0,
+                   thrust: float = -8000.0, start: float = 3.0, tail: float = 6.0,
+                   rise: float = 0.2, dt: float = 0.04, t0: float = 0.0, name: str = "stall"
+                   ) -> Manoeuvre:
+    """A quasi-steady stall approach: the elevator pulled slowly to ``peak`` (from trim, rad;
+    negative = nose-up) and released at the same ``rate`` (rad/s), so that alpha sweeps slowly
+    to beyond the stall and back; at each fraction of ``levels`` of the peak, on the way up
+    and again on the way down, the ramp pauses for ``pause`` s while an elevator doublet
+    (``doublet`` rad, ``width`` s each way, nose-up first) is flown; ``hold`` s at the peak.
+
+    ``thrust`` (N per engine, from trim) is set while the elevator is pulled and removed as it
+    is released (each change a ramp as long as the pull to the first level, 1-10 s), so that
+    the airspeed bleeds off on the up-stroke as in a stall approach. Fly it from a trim at low
+    speed: the ATTAS twin at V = 90 m/s trims at alpha 7.4 deg, and the defaults (65 s) take
+    alpha to about 19.5 deg and back to 7 deg (with a Kirchhoff separation at 16 deg: the
+    tests' hidden stall). ``tail`` s at trim elevator end the segment; ``rise``: the doublets'
+    ramps.
+    """
+    lv = [float(f) for f in levels]
+    if not lv or any(not (0 < f <= 1) for f in lv) or lv != sorted(lv):
+        raise AeroderivError(f"stall_approach: levels must increase in (0, 1], got {tuple(levels)}")
+    if not (np.isfinite(peak) and peak != 0 and rate > 0 and pause >= 0 and hold >= 0
+            and width > 0 and start >= 0 and tail >= 0):
+        raise AeroderivError("stall_approach: peak must be non-zero, rate and width > 0, pause, "
+                             "hold, start and tail >= 0")
+    if lv[-1] != 1.0:
+        lv.append(1.0)
+    # knots (time, elevator) of the slow ramp with its plateaus, and the doublet starts
+    t, level = start, 0.0
+    knots, doublets = [(0.0, 0.0), (t, 0.0)], []
+
+    def go(to):
+        nonlocal t, level
+        t += abs(to - level) * abs(peak) / rate
+        level = to
+        knots.append((t, level * peak))
+
+    def plateau(duration, with_doublet):
+        nonlocal t
+        if with_doublet:
+            doublets.append(t + 0.5 * (duration - 2 * width))
+        t += duration
+        knots.append((t, level * peak))
+
+    for f in lv:  # up-stroke
+        go(f)
+        plateau(pause if f < 1.0 else pause + hold, True)
+    t_top = t
+    for f in reversed(lv[:-1]):  # down-stroke
+        go(f)
+        plateau(pause, True)
+    go(0.0)
+    t_end = t + tail
+    tt = _time(t_end, dt, t0)
+    tau = tt - t0
+    kt, kv = zip(*knots)
+    de = np.interp(tau, kt, kv)
+    sw, lvls = [], []
+    sign = np.sign(peak)
+    for d0 in doublets:
+        sw += [d0, d0 + width, d0 + 2 * width]
+        lvls += [sign * doublet, -sign * doublet, 0.0]
+    de = de + step_sequence(tau, sw, lvls, rise)
+    controls = np.zeros((tt.size, 3))
+    controls[:, 1] = de
+    # thrust set while pulling, removed while releasing
+    t_up = knots[2][0] if len(knots) > 2 else start
+    ramp = float(np.clip(t_up - start, 1.0, 10.0))
+    th = step_sequence(tau, [start + 0.5 * ramp, t_top + 0.5 * ramp], [thrust, 0.0], ramp)
+    return Manoeuvre(name, tt, controls, np.column_stack([th, th]))
+
+
 # the paper's record: Elv1 0-25 s, Ail1 50.08-80.08 s, Rud1 110.16-140.16 s
 _PAPER_T0 = {"elv": 0.0, "ail": 50.08, "rud": 110.16}
 _GAP = 25.08  # s between segments when not at the paper's times
-MANOEUVRES = {"elv": multistep_3211, "ail": bank_to_bank, "rud": rudder_doublet}
+MANOEUVRES = {"elv": multistep_3211, "ail": bank_to_bank, "rud": rudder_doublet,
+              "stall": stall_approach}
 
 
 def manoeuvres_by_name(names: Sequence[str], *, dt: float = 0.04) -> tuple[Manoeuvre, ...]:
-    """Default manoeuvres by short name (elv, ail, rud).
+    """Default manoeuvres by short name (elv, ail, rud, stall: :func:`stall_approach`).
 
     Names in the paper's order (a subsequence of elv, ail, rud) start at the records' times
     (0, 50.08, 110.16 s); any other order starts each one 25.08 s after the previous one ends.
@@ -202,7 +281,8 @@ def manoeuvres_by_name(names: Sequence[str], *, dt: float = 0.04) -> tuple[Manoe
             raise AeroderivError(f"unknown manoeuvre {n!r} (choose from {', '.join(MANOEUVRES)})")
     order = list(MANOEUVRES)
     idx = [order.index(n) for n in names]
-    paper_order = all(a < b for a, b in zip(idx[:-1], idx[1:]))
+    paper_order = (all(n in _PAPER_T0 for n in names)
+                   and all(a < b for a, b in zip(idx[:-1], idx[1:])))
     out = []
     t0 = 0.0
     for n in names:

@@ -18,7 +18,9 @@ The simulator adds terms to its aerodynamic model as :class:`ExtraTerm`: a Term 
 coefficient with a value (the pytree leaf, so a simulation can be differentiated with respect
 to it). Its JSON form (the ``--extra-terms`` file, the sidecar's ``extra_terms``) is
 ``{"coefficient": "Cl", "kind": "term", "factors": {"beta": 1, "alpha": 1}, "value": -2.0}``
-(``"knot": {"da": 0.05}`` for a break). The discovery workflow fits models made of Terms
+(``"knot": {"da": 0.05}`` for a break). A third kind, ``"separation"`` (Kirchhoff flow
+separation with a separation state, :mod:`._separation`), is not a Term: the parser returns it
+as a :class:`~aeroderiv_jax.sim._separation.SeparationTerm`. The discovery workflow fits models made of Terms
 (:mod:`aeroderiv_jax.discover`).
 """
 
@@ -189,8 +191,13 @@ def extra_term(coefficient: str, factors: Mapping[str, float] | None = None, val
     return ExtraTerm(value=float(value), coefficient=coefficient, term=t)
 
 
-def parse_extra_terms(terms, *, source: str = "extra terms") -> tuple[ExtraTerm, ...]:
-    """Terms from JSON-like data: a list of dicts (or ``{"terms": [...]}``), or ExtraTerms."""
+def parse_extra_terms(terms, *, source: str = "extra terms") -> tuple:
+    """Terms from JSON-like data: a list of dicts (or ``{"terms": [...]}``), or ExtraTerms.
+
+    An entry of kind ``"separation"`` (Kirchhoff flow separation, :mod:`._separation`) gives a
+    :class:`~aeroderiv_jax.sim._separation.SeparationTerm` instead of an ExtraTerm."""
+    from ._separation import SeparationTerm, separation_term
+
     if terms is None:
         return ()
     if isinstance(terms, Mapping):
@@ -203,11 +210,22 @@ def parse_extra_terms(terms, *, source: str = "extra terms") -> tuple[ExtraTerm,
     allowed = {"coefficient", "kind", "factors", "value", "knot"}
     for i, t in enumerate(terms):
         where = f"{source}: term {i}"
-        if isinstance(t, ExtraTerm):
+        if isinstance(t, (ExtraTerm, SeparationTerm)):
             out.append(t)
             continue
         if not isinstance(t, Mapping):
             raise AeroderivError(f"{where}: expected an object")
+        if t.get("kind") == "separation":
+            unknown = sorted(set(t) - (allowed | {"parameters"}))
+            if unknown:
+                raise AeroderivError(f"{where}: unknown field(s) {', '.join(unknown)}")
+            for need in ("coefficient", "value"):
+                if need not in t:
+                    raise AeroderivError(f"{where}: missing field {need!r}")
+            out.append(separation_term(t["coefficient"], t["value"], t.get("parameters"),
+                                       knot=t.get("knot"), factors=t.get("factors"),
+                                       source=where))
+            continue
         unknown = sorted(set(t) - allowed)
         if unknown:
             raise AeroderivError(f"{where}: unknown field(s) {', '.join(unknown)}")

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import AeroderivError
-from ._aero import _as_pytree
+from ._aero import _as_pytree, aero_state_count, aero_steady_states
 from ._eom import G0, aircraft_params, state_derivative
 
 __all__ = ["TrimResult", "trim", "LATERAL_TRIMS"]
@@ -80,7 +80,10 @@ def _unpack(z, V, beta_fixed, phi_fixed, psi, lateral):
 def _residual_and_jacobian(acp, aero, z, V, rho, gamma, beta, phi, psi, g, lateral):
     def residual(z):
         state, controls, thrust, _, _ = _unpack(z, V, beta, phi, psi, lateral)
-        xdot = state_derivative(acp, aero, state, controls, thrust, rho, g)
+        if aero_state_count(aero):  # a lagging separation: its steady point at the trim alpha
+            state = jnp.concatenate([state, aero_steady_states(aero, z[0])])
+        # steady flight: the separation (if any) reads alphadot = 0
+        xdot = state_derivative(acp, aero, state, controls, thrust, rho, g, alphadot=0.0)
         return jnp.concatenate([xdot[:6], (xdot[11] + V * jnp.sin(gamma))[None]])
 
     return residual(z), jax.jacfwd(residual)(z)
