@@ -242,3 +242,62 @@ def test_unstable_flight_differentiation():
     assert np.array_equal(chain["wdot"], differentiate(spencer_smooth(w), t))
     with pytest.raises(AeroderivError, match="differentiation='x'"):
         NL.unstable_flight(src, differentiation="x")
+
+
+def test_closed_loop_twin_against_numpy():
+    """The twin's noise-free channels against an independent NumPy integration of the closed
+    loop (RK4 at 1/10 of the sample time, de = dplt + k_w w, the pilot command held linear in
+    between), and the noise at the documented levels; a destabilising gain is refused."""
+    from aeroderiv_jax.nonlinear._closed_loop import pilot_command
+
+    ch, truth = NL.closed_loop_twin(seed=3, duration=8.0)
+    t, u0, k = ch["t"], 44.5695, NL.CLOSED_LOOP_GAIN
+    A = np.array([[truth["Z_w"], u0 + truth["Z_q"]], [truth["M_w"], truth["M_q"]]])
+    B = np.array([truth["Z_de"], truth["M_de"]])
+    dplt = pilot_command(t)
+    x, xs, sub = np.zeros(2), [], 10
+    h = (t[1] - t[0]) / sub
+    for i in range(t.size):
+        xs.append(x.copy())
+        if i + 1 == t.size:
+            break
+        for j in range(sub):
+            def f(s, xx):
+                d = dplt[i] + (j + s) / sub * (dplt[i + 1] - dplt[i])
+                return A @ xx + B * (d + k * xx[0])
+            k1 = f(0, x); k2 = f(0.5, x + h / 2 * k1); k3 = f(0.5, x + h / 2 * k2); k4 = f(1, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xs = np.array(xs)
+    de = dplt + k * xs[:, 0]
+    np.testing.assert_allclose(ch["w_true"], xs[:, 0], atol=1e-6 * np.ptp(xs[:, 0]))
+    np.testing.assert_allclose(ch["q_true"], xs[:, 1], atol=1e-6 * np.ptp(xs[:, 1]))
+    np.testing.assert_allclose(ch["de_true"], de, atol=k * 1e-6 * np.ptp(xs[:, 0]) + 1e-15)
+    np.testing.assert_allclose(ch["az_true"], A[0, 0] * xs[:, 0] + truth["Z_q"] * xs[:, 1] + B[0] * de,
+                               atol=1e-6 * np.ptp(ch["az_true"]))
+    assert np.std(ch["q"] - ch["q_true"]) == pytest.approx(np.radians(0.05), rel=0.15)
+    assert np.all(NL.closed_loop_eigenvalues().real < 0)
+    assert np.max(NL.short_period_eigenvalues(truth)) > 0.69     # unstable without the loop
+    with pytest.raises(AeroderivError, match="does not stabilise"):
+        NL.closed_loop_twin(0, gain=0.0)
+
+
+@pytest.mark.slow
+def test_closed_loop_unstable_twin_pdm_and_stabilised_oem_within_one_percent():
+    """The unstable aircraft in closed loop with ATTAS's sensor noise (one draw): the PDM
+    (paper's networks, 3 seeds, 10000 SCG iterations) and the stabilised output error within 1%
+    of the truth for every derivative (all |truth| >= 0.04; Z_q fixed in the OEM); the EEM on
+    the same targets within three of its Cramer-Rao bounds; plain output error reports failure."""
+    table, ch = NL.closed_loop_table(1)
+    assert abs(np.corrcoef(ch["de"], ch["w"])[0, 1]) > 0.3       # the surface follows the state
+    for method in ("PDM (az, plain)", "OEM stabilized"):
+        err = table.errors(method)
+        row = next(r for r in table.rows if r.method == method)
+        assert row.success
+        for n, e in err.items():
+            if n not in row.fixed:
+                assert abs(e) < 0.01, (method, n, e)
+    eem = next(r for r in table.rows if r.method.startswith("EEM"))
+    for n, t in table.truth.items():
+        assert abs(eem.estimates[n] - t) < 3 * eem.spread[n], (n, eem.estimates[n], t)
+    plain = next(r for r in table.rows if r.method == "OEM plain")
+    assert not plain.success

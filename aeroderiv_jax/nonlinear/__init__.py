@@ -17,6 +17,9 @@ would use instead:
   numerically differentiated states (or the measured az), the EEM and every output-error method
   of :data:`aeroderiv_jax.oem.UNSTABLE_METHODS` in one table with the truth
   (:func:`unstable_table`);
+* ``_closed_loop``: the same aircraft with a known truth, flown in closed loop by a stabilising
+  feedback (the surface follows the states) with ATTAS's sensor noise (:func:`closed_loop_twin`,
+  every method in one table: :func:`closed_loop_table`);
 * ``_figures``: dC/dalpha against alpha through the stall, each method's estimates on the
   unstable aircraft; ``_files``: the results as JSON, Markdown and PNG.
 """
@@ -44,6 +47,12 @@ from ._unstable import pdm_unstable as pdm_unstable
 from ._unstable import short_period_eigenvalues as short_period_eigenvalues
 from ._unstable import unstable_flight as unstable_flight
 from ._unstable import unstable_table as unstable_table
+from ._closed_loop import CLOSED_LOOP_CONFIG as CLOSED_LOOP_CONFIG
+from ._closed_loop import CLOSED_LOOP_GAIN as CLOSED_LOOP_GAIN
+from ._closed_loop import CLOSED_LOOP_TRUTH as CLOSED_LOOP_TRUTH
+from ._closed_loop import closed_loop_eigenvalues as closed_loop_eigenvalues
+from ._closed_loop import closed_loop_table as closed_loop_table
+from ._closed_loop import closed_loop_twin as closed_loop_twin
 from ._figures import fig_stall_slopes as fig_stall_slopes
 from ._figures import fig_unstable as fig_unstable
 from ._files import write_stall_results as write_stall_results
@@ -56,5 +65,7 @@ __all__ = [
     "UNSTABLE_CONFIG", "UNSTABLE_NAMES", "UNSTABLE_TARGETS", "UnstableEstimate", "UnstableTable",
     "eem_unstable", "oem_unstable", "pdm_unstable", "short_period_eigenvalues", "unstable_flight",
     "unstable_table",
+    "CLOSED_LOOP_CONFIG", "CLOSED_LOOP_GAIN", "CLOSED_LOOP_TRUTH", "closed_loop_eigenvalues",
+    "closed_loop_table", "closed_loop_twin",
     "fig_stall_slopes", "fig_unstable", "write_stall_results", "write_unstable_results",
 ]

@@ -219,12 +219,13 @@ def oem_unstable(source, methods=None) -> list[UnstableEstimate]:
 
 
 def unstable_table(source, *, targets=("rates", "az"), differentiation=("chain",),
-                   config: FitConfig = UNSTABLE_CONFIG, oem_methods=None,
+                   config: FitConfig = UNSTABLE_CONFIG, oem_methods=None, truth: dict | None = None,
                    progress: bool = False) -> tuple[UnstableTable, dict]:
     """PDM and EEM for each of ``targets`` and each way of ``differentiation`` (a name or a
     sequence of "chain", "plain": :func:`unstable_flight`), then the OEM methods, with the
-    simulation's truth. Rows are labelled e.g. "PDM (rates, chain)". Returns the table and the
-    PDM fits (row label -> FitResult)."""
+    simulation's truth (``truth``: name -> value, default FVSysID's :data:`~aeroderiv_jax.oem.
+    UNSTABLE_TRUTH`; the closed-loop twin's is :data:`CLOSED_LOOP_TRUTH`). Rows are labelled
+    e.g. "PDM (rates, chain)". Returns the table and the PDM fits (row label -> FitResult)."""
     from .. import oem as O
 
     diffs = (differentiation,) if isinstance(differentiation, str) else tuple(differentiation)
@@ -240,5 +241,5 @@ def unstable_table(source, *, targets=("rates", "az"), differentiation=("chain",
             e = eem_unstable(flight, tg)
             rows.append(e._replace(method=f"EEM ({_label(tg)}, {d})"))
     rows += oem_unstable(source, oem_methods)
-    truth = dict(O.UNSTABLE_TRUTH)
+    truth = dict(O.UNSTABLE_TRUTH if truth is None else truth)
     return UnstableTable(UNSTABLE_NAMES, truth, short_period_eigenvalues(truth), tuple(rows)), fits
