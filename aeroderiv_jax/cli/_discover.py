@@ -2,11 +2,13 @@
 is missing, and how much the gap shrinks once it is added.
 
     aeroderiv discover FLIGHT.csv [--aircraft AIRCRAFT.json] [--outputs CY,Cl,Cn]
-        [--terms TERMS.json] -o OUT [--force]
+        [--terms TERMS.json] [--confirm OTHER.csv ...] [--no-oem] -o OUT [--force]
 
 writes OUT/report.json (effects, windows, gap), OUT/report.md, OUT/model.json (the baseline plus
 the effects found; readable by --terms) and the figures residuals.png, derivative_map.png and,
-with --aircraft, simulation.png.
+with --aircraft, simulation.png. With --aircraft the model with the named effects is refitted by
+output error against the measured states (--no-oem: not); --confirm refits each effect on other
+flights of the same aircraft and says whether it is confirmed there.
 """
 
 from __future__ import annotations
@@ -44,6 +46,13 @@ def register(subparsers) -> None:
     p.add_argument("--terms", metavar="TERMS.json",
                    help="starting model in the format of OUT/model.json (e.g. what another "
                    "flight revealed), instead of the linear baseline")
+    p.add_argument("--confirm", nargs="+", metavar="OTHER.csv",
+                   help="other flights of the same aircraft (project CSV): each effect found is "
+                   "refitted there and reported confirmed or not (default: every effect is "
+                   "'unconfirmed: one flight')")
+    p.add_argument("--no-oem", action="store_true",
+                   help="no output-error refit of the model with the named effects (it runs "
+                   "with --aircraft where the states are simulated)")
     p.add_argument("--iterations", type=int, default=d.iterations,
                    help=f"SCG iterations of the flexible network (default {d.iterations})")
     p.add_argument("--seeds", type=int, default=d.seeds, help=f"network seeds (default {d.seeds})")
@@ -66,12 +75,14 @@ def run(args: argparse.Namespace) -> int:
     from ..aircraft import load_aircraft
     from ..discover import DiscoverConfig, discover, read_model, write_report
     from ..discover._checks import check_config, prepare
+    from ..discover._confirm import check_confirm_flight
+    from ..discover._terms import model_channels
     from ..discover._workflow import default_outputs
     from ..flight import read_csv
 
     # every option, file and channel is checked before any work
     cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds, arch=args.arch,
-                         alpha=args.alpha, t_min=args.t_min)
+                         alpha=args.alpha, t_min=args.t_min, oem=not args.no_oem)
     check_config(cfg)
     src = Path(args.flight)
     if not src.is_file():
@@ -82,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
     if out.is_dir() and any(out.iterdir()) and not args.force:
         raise AeroderivError(f"{out}: output directory exists and is not empty (use --force to "
                              "overwrite)")
-    for opt, p in (("--aircraft", args.aircraft), ("--terms", args.terms)):
+    confirm_src = [Path(p) for p in (args.confirm or [])]
+    for opt, p in ([("--aircraft", args.aircraft), ("--terms", args.terms)]
+                   + [("--confirm", str(c)) for c in confirm_src]):
         if p and not Path(p).is_file():
             raise AeroderivError(f"{p}: file not found ({opt})")
     aircraft = load_aircraft(args.aircraft) if args.aircraft else None
@@ -102,7 +115,17 @@ def run(args: argparse.Namespace) -> int:
             outputs = default_outputs(flight)
         except AeroderivError as e:
             raise AeroderivError(f"{e} (--outputs)") from None
-    _, _, _, checks = prepare(flight, aircraft, outputs, terms, cfg)
+    outputs_, model, _, checks = prepare(flight, aircraft, outputs, terms, cfg)
+    others = {}
+    for c in confirm_src:
+        try:
+            o = read_csv(c)
+        except AeroderivError as e:
+            msg = str(e)
+            raise AeroderivError(msg if str(c) in msg else f"{c}: {msg} (--confirm)") from None
+        need = sorted(set(checks.candidates) | model_channels(model))
+        check_confirm_flight(o, str(c), outputs_, need)
+        others[c.stem if c.stem not in others else str(c)] = o
     # what the run will not do, and what the flight cannot tell apart, before the work starts
     if checks.simulation_note:
         print(f"{src.name}: {checks.simulation_note}")
@@ -110,8 +133,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{src.name}: {x['reason']}")
     for row in checks.confounded:
         print(f"{src.name}: cannot tell apart: {row['sentence']}")
-    res = discover(flight, aircraft, outputs=outputs, terms=terms, config=cfg)
-    inputs = [src] + [Path(p) for p in (args.aircraft, args.terms) if p]
+    res = discover(flight, aircraft, outputs=outputs, terms=terms, config=cfg, confirm=others)
+    inputs = [src] + [Path(p) for p in (args.aircraft, args.terms) if p] + confirm_src
     prov = provenance(config=cfg.to_dict(), inputs=[str(p) for p in inputs],
                       seeds={"network": cfg.seed})
     write_report(res, out, force=args.force, provenance=prov)
@@ -131,5 +154,28 @@ def run(args: argparse.Namespace) -> int:
     for n in notes:
         if n != checks.simulation_note:
             print(f"  note: {n}")
+    o = res.oem_report()
+    if o is not None:
+        print(f"  output-error refit: {o.get('verdict', o['status'])}")
+        if o.get("reason"):
+            print(f"    {o['reason']}")
+        for p in o.get("parameters", []):
+            if p["name"] in names:
+                oe, ee = p["output_error"], p["equation_error"]
+                print(f"    {p['name']}: output error {oe['estimate']:.4g} (CRB {oe['crb']:.2g}; "
+                      f"coloured {oe['crb_colored']:.2g}), equation error {ee['estimate']:.4g} "
+                      f"(+- {ee['std_error']:.2g})")
+        for k, v in (o.get("gap") or {}).items():
+            g = gap.get(k, {})
+            fmt = lambda x: "diverged" if x is None else f"{x:.4g}"  # noqa: E731
+            print(f"    gap {k}: baseline {fmt(g.get('before'))}, named (equation error) "
+                  f"{fmt(g.get('after'))}, named (output error) {fmt(v)}")
+        if "windows" in o:
+            print(f"    {len(o['windows'])} window(s) where its simulation leaves the band of noise "
+                  "and parameter bounds" + (": " + ", ".join(
+                      f"{w['channel']} {w['t_start']:.1f}-{w['t_end']:.1f} s"
+                      for w in o["windows"][:6]) if o["windows"] else ""))
+    for row in res.confirmation or []:
+        print(f"  {row['status']}: {row['sentence']}")
     print(f"wrote {out}/report.json, report.md, model.json and the figures")
     return 0

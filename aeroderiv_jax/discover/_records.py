@@ -59,6 +59,7 @@ class DiscoverConfig:
     window_alpha: float = 0.01
     simulate: bool = True
     substeps: int = 1
+    oem: bool = True  # the output-error refit of the model with the named effects (_refit)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -165,6 +166,14 @@ class DiscoverResult:
     refit: Refit
     disagreement: Disagreement
     checks: Any = None  # what was checked before any work (_checks.Checks)
+    oem: dict | None = None  # the output-error refit (_refit.oem_refit), None when not run
+    confirmation: list | None = None  # per effect: confirmed on other flights (_confirm)
+
+    def oem_report(self) -> dict | None:
+        """The output-error refit's JSON record (without its arrays)."""
+        if self.oem is None:
+            return None
+        return {k: v for k, v in self.oem.items() if not k.startswith("_")}
 
     def cannot_tell_apart(self) -> list[dict]:
         """What this flight cannot tell apart, each with what data would separate it: pairs of
@@ -207,6 +216,8 @@ class DiscoverResult:
             "effects": self.refit.effects,
             "windows": [{k: w[k] for k in ("channel", "t_start", "t_end")} for w in d.windows],
             "gap": self.refit.gap,
+            "oem": self.oem_report(),
+            "confirmation": self.confirmation,
             "notes": self.refit.notes,
             "threshold": {"t": self.naming.threshold, "alpha": cfg.alpha, "t_min": cfg.t_min,
                           "statistic": TEST_STATISTIC},

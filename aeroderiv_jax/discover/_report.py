@@ -8,7 +8,10 @@ and a rename):
   covariance (how the standard error is computed; statistic.t = estimate / std_error),
   gap_reduction, least_squares {estimate, std_error, covariance} (the refit model.json holds),
   statistic}], ``checks`` (what was checked before any work), ``windows`` [{channel, t_start, t_end}], ``gap`` {name: {before,
-  after}} for every coefficient and simulated state, and the details (thresholds, candidates,
+  after}} for every coefficient and simulated state, ``oem`` (the output-error refit,
+  :mod:`._refit`: status, verdict, parameters with both estimates and bounds, gap, windows; or
+  null), ``confirmation`` [{name, coefficient, status, sentence, flights}] (:mod:`._confirm`),
+  and the details (thresholds, candidates,
   network scores, configuration, provenance);
 * ``report.md``: the same for a reader, starting with what the flight cannot tell apart;
 * ``model.json``: the baseline plus the effects found, per coefficient (readable by
@@ -64,6 +67,58 @@ def term_derivative(t: Term, channel: str, channels) -> np.ndarray:
 
 def _fmt(x, digits=4):
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}"
+
+
+def _oem_lines(o: dict | None, gap: dict) -> list[str]:
+    """The output-error refit's section (:mod:`._refit`)."""
+    if o is None:
+        return []
+    L = ["## Output-error refit (every parameter against the measured states)", "",
+         o["method"] + ".", ""]
+    if o.get("verdict"):
+        L.append(f"Fit: {o['verdict']} ({o['iterations']} iterations, det R {o['det_R']:.4g}).")
+    if o.get("reason"):
+        L.append(f"**{o['reason'][0].upper()}{o['reason'][1:]}.**")
+    L.append("")
+    if o.get("parameters"):
+        L.append("| parameter | equation error (std. error) | output error (CRB; coloured) | z |")
+        L.append("|---|---|---|---|")
+        for p in o["parameters"]:
+            ee, oe = p["equation_error"], p["output_error"]
+            L.append(f"| {p['name']} | {_fmt(ee['estimate'])} ({_fmt(ee['std_error'], 2)}) | "
+                     f"{_fmt(oe['estimate'])} ({_fmt(oe['crb'], 2)}; {_fmt(oe['crb_colored'], 2)}) "
+                     f"| {_fmt(p['z'], 3)} |")
+        L.append("")
+    if o.get("gap"):
+        L.append("| channel | baseline | named terms, equation error | named terms, output error |")
+        L.append("|---|---|---|---|")
+        for k, v in o["gap"].items():
+            g = gap.get(k, {})
+            L.append(f"| {k} | {_fmt(g.get('before'))} | {_fmt(g.get('after'))} | {_fmt(v)} |")
+        L.append("")
+    if "windows" in o:
+        if o["windows"]:
+            L.append("Where the output-error simulation leaves the band that noise and parameter "
+                     "bounds explain:")
+            L.append("")
+            for w in o["windows"]:
+                L.append(f"- {w['channel']}: {w['t_start']:.2f}-{w['t_end']:.2f} s (peak "
+                         f"{w['peak']:.3g})")
+        else:
+            L.append("The output-error simulation stays within the band that noise and parameter "
+                     "bounds explain.")
+        L.append("")
+    return L
+
+
+def _confirm_lines(rows: list | None) -> list[str]:
+    if not rows:
+        return []
+    L = ["## Confirmed on another flight", ""]
+    for r in rows:
+        L.append(f"- **{r['status']}**: {r['sentence']}")
+    L.append("")
+    return L
 
 
 def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
@@ -146,6 +201,8 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
         L.append(f"Note: {n}.")
     if notes:
         L.append("")
+    L += _oem_lines(rep.get("oem"), gap)
+    L += _confirm_lines(rep.get("confirmation"))
     L.append("## Where the baseline disagrees with the measurement")
     L.append("")
     if dis.windows:

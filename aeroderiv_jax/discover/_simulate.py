@@ -43,7 +43,8 @@ from ..aircraft import Aircraft
 from ..sim._eom import G0, rk4_step
 from ..sim._terms import Term, evaluate_term
 
-__all__ = ["STATES", "SIMULATION_INPUTS", "simulated_groups", "missing_inputs", "simulate_model", "state_sensitivity"]
+__all__ = ["STATES", "SIMULATION_INPUTS", "simulated_groups", "missing_inputs", "simulate_model",
+           "state_sensitivity", "make_derivative", "simulation_inputs"]
 
 STATES = ("alpha", "q", "theta", "beta", "p", "r", "phi")
 _LONG = ("alpha", "q", "theta")
@@ -77,6 +78,11 @@ def missing_inputs(flight, model: Mapping) -> list[str]:
                    - set(_NEED) - {"pstar", "qstar", "rstar"})
     out += [c for c in extra if c not in flight]
     return out
+
+
+def simulation_inputs(flight, model, aircraft: Aircraft):
+    """(names, U): the inputs the simulation of ``model`` reads, one column per name."""
+    return _inputs(flight, model, aircraft)
 
 
 def _inputs(flight, model, aircraft: Aircraft):
@@ -124,7 +130,14 @@ def _structure(model: Mapping):
     return tuple(items), tuple(offs), pos
 
 
-def _make_run(aircraft: Aircraft, items, offs, names, lon, lat, substeps):
+def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
+    """The equations of motion of the module docstring as two pure functions of one instant:
+    ``deriv(s, u, Vdot, theta)`` -> d(the 7 STATES)/dt (zero for a group not integrated) and
+    ``coefficients(s, u, theta)`` -> {coefficient: value} of the model at that state. ``s``:
+    the 7 STATES (entries of a group not integrated are ignored: read from ``u``); ``u``: the
+    inputs named ``names`` (:func:`simulation_inputs`) at that instant; ``theta``: the flat
+    vector of the model's estimates in the order of ``items`` (:func:`_structure`). The
+    simulation and the output-error refit (:mod:`._refit`) integrate the same functions."""
     a = aircraft
     m, S, b, cbar, lref = a.mass, a.S, a.span, a.cbar, a.lateral_ref_length
     Ixx, Iyy, Izz, Ixz = a.Ixx, a.Iyy, a.Izz, a.Ixz
@@ -142,16 +155,26 @@ def _make_run(aircraft: Aircraft, items, offs, names, lon, lat, substeps):
             out[c] = v
         return out
 
-    def deriv(s, u, Vdot, theta):
-        # s: the 7 states; u: measured inputs at this instant
+    def local(s, u):
         meas = lambda c: u[idx[c]]  # noqa: E731
         alpha, q, th = (s[0], s[1], s[2]) if lon else (meas("alpha"), meas("q"), meas("theta"))
         beta, p, r, phi = (s[3], s[4], s[5], s[6]) if lat else (meas("beta"), meas("p"),
                                                                   meas("r"), meas("phi"))
-        V, rho = meas("V"), meas("rho")
+        V = meas("V")
         x = {c: u[i] for c, i in idx.items()}
         x.update(alpha=alpha, beta=beta, q=q, p=p, r=r, phi=phi, theta=th,
                  pstar=p * b / (2 * V), qstar=q * cbar / (2 * V), rstar=r * b / (2 * V))
+        return x
+
+    def coefficients(s, u, theta):
+        return coefs(theta, local(s, u))
+
+    def deriv(s, u, Vdot, theta):
+        # s: the 7 states; u: measured inputs at this instant
+        meas = lambda c: u[idx[c]]  # noqa: E731
+        x = local(s, u)
+        alpha, q, th, beta, p, r, phi = (x[c] for c in STATES)
+        V, rho = meas("V"), meas("rho")
         C = coefs(theta, x)
         CY = C.get("CY", meas("CY"))
         CL = C.get("CL", meas("CL"))
@@ -183,6 +206,13 @@ def _make_run(aircraft: Aircraft, items, offs, names, lon, lat, substeps):
             d[5] = (Ixz * rhs1 + Ixx * rhs2) / det
             d[6] = p + (q * sphi + r * cphi) * jnp.tan(th)
         return jnp.stack(d)
+
+    return deriv, coefficients
+
+
+def _make_run(aircraft: Aircraft, items, offs, names, lon, lat, substeps):
+    deriv, _ = make_derivative(aircraft, items, offs, names, lon, lat)
+    idx = {c: i for i, c in enumerate(names)}
 
     state_cols = jnp.asarray([idx[c] for c in STATES])
 

@@ -15,17 +15,24 @@ Four steps, each a function of the flight returning one record (:mod:`._records`
    calibrated on clean flights with white and coloured noise (the Discovery section of
    benchmarks/README.md).
 3. **The gap** (:func:`refit` -> :class:`Refit`). Refit with the terms found, re-simulate, RMS
-   gap per coefficient and state before and after; a sentence per effect.
+   gap per coefficient and state before and after; a sentence per effect. With the states
+   simulated, every parameter of that model is then re-estimated by output error against the
+   measured states (:func:`output_error_refit`, :mod:`._refit`): its estimates and Cramer-Rao
+   bounds beside the equation-error ones, its coefficient and state gaps, and the windows
+   where its simulation leaves the band; a failed fit is reported, not raised.
 4. **Where they disagree** (:func:`locate_disagreement` -> :class:`Disagreement`). Windows where
    a coefficient's residual is larger than the noise explains, and where a simulated state
    leaves the band that parameter uncertainty and sensor noise explain
    (:func:`._stats.excess_windows`), before and after. The noise level and colour of a
    coefficient are taken from the residual of the model with the named effects (step 3): a
    flexible network's residual would understate coloured noise, which it partly fits.
+5. **Confirmed on another flight** (:func:`._confirm.confirm_effects`): each effect refitted on
+   other flights of the same aircraft, confirmed or not.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
@@ -46,7 +53,7 @@ from ._stats import andrews_lag, diff_noise_std, excess_windows, hac_covariance,
 from ._terms import Model, design_matrix, linear_baseline, term_name, term_sentence
 
 __all__ = ["discover", "default_outputs", "fit_model", "fit_baseline", "name_effects", "refit",
-           "locate_disagreement"]
+           "output_error_refit", "locate_disagreement"]
 
 _LATERAL = ("CY", "Cl", "Cn")
 _LONGITUDINAL = ("CL", "Cm")
@@ -332,9 +339,28 @@ def _checked_model(flight, outputs, terms, channels) -> tuple[tuple[str, ...], M
     return outputs, model
 
 
+def output_error_refit(flight: FlightData, refitted: Refit, aircraft: Aircraft | None,
+                       cfg: DiscoverConfig, margin: int = 0) -> dict | None:
+    """Step 3b: the output-error refit (:func:`._refit.oem_refit`) of the model with the named
+    effects against the measured states, where the states are simulated (None otherwise)."""
+    from ._refit import oem_refit
+
+    if refitted.simulation is None or not cfg.oem:
+        return None
+    window = max(3, int(round(cfg.window_s / flight.dt)))
+
+    def windows(residual, sd):
+        return excess_windows(flight.t, residual, flight.segments, window=window,
+                              alpha=cfg.window_alpha, sd=sd)
+
+    return oem_refit(flight, refitted.fit, aircraft, windows=windows)
+
+
 def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
              outputs: Sequence[str] | None = None, terms: Mapping[str, Sequence[Term]] | None = None,
-             config: DiscoverConfig = DiscoverConfig()) -> DiscoverResult:
+             config: DiscoverConfig = DiscoverConfig(),
+             confirm: Sequence[FlightData] | Mapping[str, FlightData] = ()
+             ) -> DiscoverResult:
     """Run the workflow (module docstring) on a flight with CG channels and coefficients.
 
     Before any work :func:`._checks.prepare` validates the settings, outputs, model and
@@ -346,6 +372,11 @@ def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
     ``outputs``: the coefficients to model (default :func:`default_outputs`, or the
     coefficients of ``terms``). ``terms``: a starting model {coefficient: [Term]} (e.g. from
     :func:`aeroderiv_jax.discover.model_from_json`) instead of the linear baseline.
+    ``confirm``: other flights of the same aircraft on which each effect is refitted
+    (:func:`._confirm.confirm_effects`; a mapping names them by its keys, a sequence by the
+    flights' names; empty: every effect is "unconfirmed: one flight").
+    With the states simulated, the model with the named effects is refitted by output error
+    (:func:`output_error_refit`; ``config.oem``).
     """
     cfg = config
     # every setting, channel and the simulation's inputs are checked before any work
@@ -357,5 +388,13 @@ def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
     if checks.simulation_note:
         refitted = refitted._replace(notes=[checks.simulation_note] + list(refitted.notes))
     disagreement = locate_disagreement(flight, baseline, refitted, cfg, checks.margin)
-    return DiscoverResult(flight, outputs, channels, cfg, baseline, naming, refitted, disagreement,
-                          checks)
+    oem_fit = output_error_refit(flight, refitted, aircraft, cfg)
+    res = DiscoverResult(flight, outputs, channels, cfg, baseline, naming, refitted, disagreement,
+                         checks, oem_fit)
+    from ._confirm import confirm_effects
+
+    if isinstance(confirm, Mapping):
+        rows = confirm_effects(res, list(confirm.values()), names=list(confirm))
+    else:
+        rows = confirm_effects(res, list(confirm))
+    return dataclasses.replace(res, confirmation=rows)

@@ -1,0 +1,244 @@
+"""The output-error refit: every parameter of the model with the named effects re-estimated
+against the measured states.
+
+The equation-error fit (:func:`._workflow.fit_model`) matches the coefficients computed from the
+measured (differentiated) signals; the output-error method (:func:`aeroderiv_jax.oem.oem`)
+integrates the equations of motion with the measured controls and matches the measured
+states, so no measured signal is differentiated. The refit model is an
+:class:`~aeroderiv_jax.oem.OemModel` built here from the workflow's own equations of motion
+(:func:`._simulate.make_derivative`, the ones :func:`._simulate.simulate_model` integrates):
+
+* states: the integrated groups (beta, p, r, phi where Cl and Cn have a model; alpha, q, theta
+  where Cm has one); the other states, V (no drag model), rho, thrust and every coefficient
+  without a model are measured inputs, V' its forward difference;
+* outputs: the integrated states and the modelled force coefficients (CY, CL: the measured
+  lateral and normal accelerations in coefficient form);
+* parameters: every term of CY, Cl, Cn, CL, Cm (baseline and named), by name
+  (``Cl_beta_alpha``), started at the equation-error estimates, and each segment's initial
+  state (estimated, started at its first measured sample).
+
+The fit is Gauss-Newton on det R (``oem``'s defaults, at most ``max_iter`` iterations), with
+Cramer-Rao bounds white and coloured (Morelli and Klein's correction). Its gaps are computed
+as the equation-error model's are: the coefficient gap as the RMS of the measured coefficient
+minus the model evaluated on the measured channels with the output-error estimates, the state
+gap as the RMS of the measured state minus :func:`._simulate.simulate_model` with those
+estimates (each segment from its measured first sample). The band of each simulated state is
+the parameter uncertainty (the sensitivities times the output-error covariance, the
+correlation of the information matrix scaled to the coloured bounds) and the sensor noise;
+:func:`._stats.excess_windows` marks where the simulation leaves it.
+
+A fit that fails (diverges, stalls, a poor fit by :mod:`aeroderiv_jax.oem._quality`'s rule, an
+error) is reported with the reason; the workflow goes on with the equation-error results.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import AeroderivError
+from ._simulate import (STATES, _LAT, _LONG, _structure, make_derivative, simulate_model,
+                        simulated_groups, simulation_inputs)
+from ._stats import diff_noise_std
+from ._terms import design_matrix, term_name
+
+__all__ = ["refit_model", "oem_refit", "OEM_MAX_ITER", "OEM_METHOD"]
+
+#: Gauss-Newton iterations of the refit at most
+OEM_MAX_ITER = 30
+
+#: how the refit estimates (recorded in report.json)
+OEM_METHOD = ("output error (aeroderiv_jax.oem.oem): the equations of motion integrated with the "
+              "measured controls (RK4, inputs linear across a step), Gauss-Newton on det R with "
+              "exact sensitivities, initial states estimated per segment; Cramer-Rao bounds white "
+              "and coloured (Morelli and Klein's correction)")
+
+_FORCE = {"lat": "CY", "lon": "CL"}
+
+
+def _sim_model(model: Mapping) -> dict:
+    return {c: tuple(model[c]) for c in sorted(model) if c in ("CY", "Cl", "Cn", "CL", "Cm")}
+
+
+def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "estimate"):
+    """(OemModel, OemData, names): the output-error model of ``model`` (module docstring) on
+    ``flight``, started at ``theta`` ({coefficient: estimates in term order}); ``names``: the
+    (coefficient, term index, parameter name) of every aerodynamic parameter."""
+    from ..oem import OemModel, oem_data
+
+    sim = _sim_model(model)
+    lon, lat = simulated_groups(sim)
+    if not (lon or lat):
+        raise AeroderivError("output-error refit: the model has no moment coefficient (Cm, or Cl "
+                             "and Cn) to integrate")
+    items, offs, _ = _structure(sim)
+    names, U = simulation_inputs(flight, sim, aircraft)
+    deriv, coefficients = make_derivative(aircraft, items, offs, names, lon, lat)
+    idx = {c: i for i, c in enumerate(names)}
+    integ = [i for i, c in enumerate(STATES) if (c in _LONG and lon) or (c in _LAT and lat)]
+    states = tuple(STATES[i] for i in integ)
+    forces = tuple(c for c, ok in (("CY", lat), ("CL", lon)) if ok and c in sim)
+    pnames, start = [], {}
+    for (c, terms), o in zip(items, offs):
+        th = np.asarray(theta[c], float).reshape(-1)
+        for k, t in enumerate(terms):
+            n = term_name(c, t)
+            pnames.append((c, k, n))
+            start[n] = float(th[k])
+    order = tuple(n for _, _, n in pnames)
+    integ_a = jnp.asarray(integ)
+    nU = U.shape[1]
+
+    def full(x, u):
+        s = jnp.stack([u[idx[c]] for c in STATES])
+        return s.at[integ_a].set(x)
+
+    def vec(th):
+        return jnp.stack([th[n] for n in order])
+
+    def state(x, u, th):
+        return deriv(full(x, u), u[:nU], u[nU], vec(th))[integ_a]
+
+    def output(x, u, th):
+        if not forces:
+            return x
+        C = coefficients(full(x, u), u[:nU], vec(th))
+        return jnp.concatenate([x, jnp.stack([C[c] for c in forces])])
+
+    zs, us, x0s, ts = [], [], [], []
+    for s in flight.segment_slices():
+        if s.stop - s.start < 4:
+            raise AeroderivError(f"{flight.name}: output-error refit: a segment has fewer than 4 "
+                                 "samples")
+        t = np.asarray(flight.t[s], float)
+        V = np.asarray(flight["V"][s], float)
+        vd = np.diff(V) / np.diff(t)
+        vd = np.concatenate([vd, vd[-1:]])
+        us.append(np.column_stack([U[s], vd]))
+        z = np.column_stack([np.asarray(flight[c][s], float) for c in states + forces])
+        zs.append(z)
+        x0s.append(z[0, :len(states)].copy())
+        ts.append(t)
+    om = OemModel("discover_refit", states=states, inputs=tuple(names) + ("Vdot",),
+                  outputs=states + forces, start=start, state=state, output=output, x0=x0,
+                  doc=__doc__)
+    return om, oem_data(zs, us, flight.dt, x0s, ts), pnames
+
+
+def _band(flight, sim, cov_of, states):
+    """sd of each simulated state: parameter uncertainty (sensitivity, covariance ``cov_of``
+    over the simulation's parameter columns) and the sensor noise of the measured state."""
+    J = sim["sensitivity"]
+    out = {}
+    for s in states:
+        Ji = J[:, STATES.index(s), :]
+        var_p = np.einsum("np,pq,nq->n", Ji, cov_of, Ji)
+        sn = diff_noise_std(flight[s], flight.segments)
+        floor = math.sqrt(np.finfo(float).eps) * max(float(np.std(flight[s])), 1e-12)
+        out[s] = np.sqrt(np.maximum(var_p, 0.0) + sn**2 + floor**2)
+    return out
+
+
+def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
+              windows=None, max_iter: int = OEM_MAX_ITER) -> dict:
+    """The output-error refit of ``fit`` (a :class:`._records.Fit` of the model with the named
+    effects) against ``flight``'s measured states (module docstring). Returns a JSON-ready dict:
+    status, success, verdict, iterations, det_R, parameters [{name, coefficient, equation_error
+    {estimate, std_error}, output_error {estimate, crb, crb_colored}, z (their difference over
+    the root sum of squares of the two bounds)}], gap {coefficient or state: RMS with the
+    output-error estimates}, windows (``windows(t, residual, sd=...)`` of each simulated state,
+    when given), and ``reason`` where it failed. Private keys ``_simulation`` (the states with
+    the output-error estimates) and ``_theta`` ({coefficient: estimates}) hold arrays for the
+    figures."""
+    from ..oem import oem
+
+    out = {"method": OEM_METHOD, "status": "failed", "success": False}
+    try:
+        om, data, pnames = refit_model(flight, fit.model, fit.theta, aircraft)
+        res = oem(om, data, max_iter=max_iter, colored="morelli")
+    except (AeroderivError, FloatingPointError, np.linalg.LinAlgError) as e:
+        out["reason"] = f"the output-error fit could not run: {e}"
+        return out
+    status = res.status.name.lower()
+    out.update(status=status, success=bool(res.success), verdict=res.verdict,
+               iterations=int(res.iterations), det_R=float(res.det_R),
+               fit_quality=res.fit_quality, outputs=list(om.outputs))
+    finite = all(np.isfinite(res.estimates[n]) for _, _, n in pnames)
+    if not res.success:
+        out["reason"] = ("the output-error fit is not a success (" + res.verdict + "); its "
+                         "estimates are shown but the equation-error ones stand")
+    if not finite:
+        out["reason"] = "the output-error fit diverged (non-finite estimates)"
+        return out
+    theta = {c: np.zeros(len(fit.model[c])) for c in fit.model}
+    for c in fit.model:
+        theta[c] = np.asarray(fit.theta[c], float).copy()
+    rows = []
+    for c, k, n in pnames:
+        est = float(res.estimates[n])
+        theta[c][k] = est
+        crb = float(res.crb.get(n, float("nan")))
+        crbc = float((res.crb_colored or {}).get(n, float("nan")))
+        ee, se = float(fit.theta[c][k]), float(fit.std_errors[c][k])
+        bound = crbc if np.isfinite(crbc) else crb
+        den = math.sqrt(se**2 + bound**2)
+        rows.append({"name": n, "coefficient": c,
+                     "equation_error": {"estimate": ee, "std_error": se},
+                     "output_error": {"estimate": est, "crb": crb, "crb_colored": crbc},
+                     "z": (est - ee) / den if den > 0 else float("nan")})
+    out["parameters"] = rows
+    out["_theta"] = theta
+    gap = {}
+    for c in fit.model:
+        A = design_matrix(fit.model[c], flight.channels)
+        gap[c] = float(np.sqrt(np.mean((np.asarray(flight[c]) - A @ theta[c]) ** 2)))
+    sim_model = _sim_model(fit.model)
+    try:
+        sim = simulate_model(flight, sim_model, {c: theta[c] for c in sim_model}, aircraft,
+                             sensitivity=True, check_finite=False)
+    except AeroderivError as e:
+        out["reason"] = f"the simulation with the output-error estimates failed: {e}"
+        out["gap"] = gap
+        return out
+    out["_simulation"] = sim
+    ok = True
+    for s in sim["simulated"]:
+        x = sim[s]
+        if np.all(np.isfinite(x)):
+            gap[s] = float(np.sqrt(np.mean((np.asarray(flight[s]) - x) ** 2)))
+        else:
+            gap[s], ok = None, False
+    out["gap"] = gap
+    if ok and windows is not None:
+        # covariance of the simulation's parameter columns: the information matrix's
+        # correlation scaled to the coloured bounds (white where those are missing)
+        names = list(res.names)
+        F = np.asarray(res.information, float)
+        try:
+            C = np.linalg.inv(F)
+        except np.linalg.LinAlgError:
+            C = np.linalg.pinv(F)
+        col = {n: names.index(n) for _, _, n in pnames if n in names}
+        lookup = {(c, k): n for c, k, n in pnames}
+        P = len(sim["parameters"])
+        cov = np.zeros((P, P))
+        for i, ck in enumerate(sim["parameters"]):
+            for j, ck2 in enumerate(sim["parameters"]):
+                a, b = lookup.get(tuple(ck)), lookup.get(tuple(ck2))
+                if a in col and b in col:
+                    sa = math.sqrt(max(C[col[a], col[a]], 0.0))
+                    sb = math.sqrt(max(C[col[b], col[b]], 0.0))
+                    r = C[col[a], col[b]] / (sa * sb) if sa > 0 and sb > 0 else 0.0
+                    ba = (res.crb_colored or {}).get(a, sa)
+                    bb = (res.crb_colored or {}).get(b, sb)
+                    cov[i, j] = r * ba * bb
+        band = _band(flight, sim, cov, sim["simulated"])
+        out["windows"], out["window_statistics"] = [], {}
+        for s in sim["simulated"]:
+            w = windows(flight[s] - sim[s], sd=band[s])
+            out["windows"] += [{"channel": s, **ww} for ww in w["windows"]]
+            out["window_statistics"][s] = {"max": w["max"], "threshold": w["threshold"]}
+    return out
