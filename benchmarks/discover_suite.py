@@ -24,6 +24,17 @@ workflow on the coefficients only (no aircraft: the form choice does not use the
 A run passes when it names the hidden term in its form and nothing else, and for a break when
 the true knot lies in the interval the report gives (between the flown levels that bracket it).
 
+    python benchmarks/discover_suite.py --grid stall [--iterations N] [--seeds S]
+        [--noise-seeds K] [-o benchmarks/results/discover_stall.json]
+
+runs the hidden stall instead: the quasi-steady stall approach
+(:func:`aeroderiv_jax.sim._manoeuvres.stall_approach`, from 90 m/s) with a Kirchhoff flow
+separation on CL, Cm and CD (alpha* = 16 deg, a1 = 26 /rad, tau2 = 0.9 s, tau1 = 0) and the
+clean control (the same manoeuvre, no separation), 5% coefficient noise white and tau = 0.5 s,
+the workflow on CL and Cm (no aircraft). A run passes when it names flow separation with alpha*
+within 0.5 deg and tau2 within 25%, no other term in CL or Cm, and the CL and Cm gaps shrink by
+at least 60% (the clean control: nothing named).
+
     python benchmarks/discover_suite.py --real ../shared/data/attas/fAttas_qst01.asc
         [-o benchmarks/results/qst01]
 
@@ -199,6 +210,86 @@ def main_forms(args):
     return 0 if ok else 1
 
 
+STALL_TRUTH = {"alpha_star": math.radians(16.0), "a1": 26.0, "tau2": 0.9, "tau1": 0.0}
+STALL_AMPLITUDES = {"CL": 5.226, "Cm": -0.04, "CD": 0.1}
+
+
+def stall_flight(on: bool):
+    from aeroderiv_jax.sim import simulate_flight
+    from aeroderiv_jax.sim._manoeuvres import stall_approach
+
+    terms = [{"coefficient": c, "kind": "separation", "value": v if on else 0.0,
+              "parameters": dict(STALL_TRUTH)} for c, v in STALL_AMPLITUDES.items()]
+    return simulate_flight(noise=None, manoeuvres=[stall_approach()], extra_terms=terms, V=90.0,
+                           name="stall" if on else "stall-clean")
+
+
+def run_stall(flight, on, frac, tau, seed, cfg):
+    from aeroderiv_jax.sim import add_coefficient_noise
+
+    g = add_coefficient_noise(flight, frac, seed=seed, tau=tau, names=("CL", "Cm", "CD"))
+    t0 = time.perf_counter()
+    res = discover(g, outputs=("CL", "Cm"), config=cfg)
+    wall = time.perf_counter() - t0
+    named = [e["name"] for e in res.refit.effects]
+    gap = {c: res.refit.gap[c] for c in ("CL", "Cm")}
+    row = {"effect": "separation" if on else "clean", "fraction": frac, "tau": tau, "seed": seed,
+           "named": named, "gap": gap, "wall_s": round(wall, 1),
+           "separation": {k: v for k, v in (res.separation or {}).items()
+                          if k in ("named", "reason", "parameters", "std_errors")}}
+    if on:
+        ok = named == ["CL_separation", "Cm_separation"]
+        if res.separation and res.separation.get("named"):
+            p = res.separation["parameters"]
+            row["alpha_star_deg"] = math.degrees(p["alpha_star"])
+            row["tau2"] = p["tau2"]
+            ok = ok and (abs(p["alpha_star"] - STALL_TRUTH["alpha_star"]) < math.radians(0.5)
+                         and abs(p["tau2"] - STALL_TRUTH["tau2"]) < 0.25 * STALL_TRUTH["tau2"])
+        ok = ok and all(gap[c]["after"] <= 0.4 * gap[c]["before"] for c in gap)
+    else:
+        ok = named == []
+    row["pass"] = bool(ok)
+    return row
+
+
+def main_stall(args):
+    args.output = args.output or "benchmarks/results/discover_stall.json"
+    cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds)
+    rows = []
+    t_start = time.perf_counter()
+    for on in (True, False):
+        flight = stall_flight(on)
+        for seed in range(1, args.noise_seeds + 1):
+            for tau in (0.0, 0.5):
+                row = run_stall(flight, on, 0.05, tau, seed, cfg)
+                rows.append(row)
+                print(f"{row['effect']:>11} 5% tau={tau:.1f} seed={seed}: named {row['named']} "
+                      f"alpha*={row.get('alpha_star_deg', float('nan')):.2f} deg "
+                      f"tau2={row.get('tau2', float('nan')):.3f} s gaps "
+                      + ", ".join(f"{c} {g['before']:.3g}->{g['after']:.3g}"
+                                  for c, g in row["gap"].items())
+                      + f" pass={row['pass']} ({row['wall_s']} s)", flush=True)
+    total = time.perf_counter() - t_start
+    out = {"rows": rows, "grid": "stall", "truth": STALL_TRUTH, "amplitudes": STALL_AMPLITUDES,
+           "config": cfg.to_dict(), "total_s": total,
+           "provenance": provenance(config={"grid": "stall"},
+                                    seeds={"noise": f"1..{args.noise_seeds}"})}
+    atomic_write_json(Path(args.output), out)
+    print()
+    print("| flight | noise | named | alpha* (deg, truth 16) | tau2 (s, truth 0.9) | CL gap | "
+          "Cm gap | pass |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        noise = "5% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
+        gaps = [f"{g['before']:.3g} -> {g['after']:.3g} ({100 * (1 - g['after'] / g['before']):.0f}% less)"
+                for g in r["gap"].values()]
+        print(f"| {r['effect']} (seed {r['seed']}) | {noise} | {', '.join(r['named']) or 'nothing'} "
+              f"| {r.get('alpha_star_deg', float('nan')):.2f} | {r.get('tau2', float('nan')):.3f} "
+              f"| {gaps[0]} | {gaps[1]} | {'yes' if r['pass'] else 'NO'} |")
+    print(f"\nall {sum(r['pass'] for r in rows)}/{len(rows)} runs pass; {total:.0f} s")
+    return 0 if all(r["pass"] for r in rows) else 1
+
+
 def run_real(path, out, iterations):
     from aeroderiv_jax.discover import write_report
     from aeroderiv_jax.flight import coefficients_from_raw, read_attas
@@ -225,8 +316,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", choices=("full", "small"), default="full")
     ap.add_argument("--effects", default=None, help="comma-separated effects")
-    ap.add_argument("--grid", choices=("suite", "forms"), default="suite",
-                    help="the hidden-effect suite, or the form grid (power or break)")
+    ap.add_argument("--grid", choices=("suite", "forms", "stall"), default="suite",
+                    help="the hidden-effect suite, the form grid (power or break), or the hidden "
+                    "stall (flow separation)")
     ap.add_argument("--seeds", type=int, default=DiscoverConfig().seeds,
                     help="network seeds of the workflow")
     ap.add_argument("--noise-seeds", type=int, default=1, help="noise seeds per form-grid flight")
@@ -239,6 +331,8 @@ def main(argv=None):
         return run_real(args.real, args.output or "benchmarks/results/qst01", args.iterations)
     if args.grid == "forms":
         return main_forms(args)
+    if args.grid == "stall":
+        return main_stall(args)
     args.output = args.output or "benchmarks/results/discover_suite.json"
     cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds)
     effects = [e for e in (args.effects or ",".join(EFFECTS)).split(",") if e]

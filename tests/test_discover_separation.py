@@ -175,3 +175,162 @@ def test_qst01_evidence(attas_path):
     assert np.degrees(fd["alpha"].max()) < 17.3
     assert ev.collapse is not None and ev.collapse["ratio"] > 0.5
     assert not ev.fires and len(ev.reasons) == 2
+    # inside the workflow (step 1b on the step-1 baseline): not named, the reason recorded
+    from aeroderiv_jax.discover import DiscoverConfig, linear_baseline
+    from aeroderiv_jax.discover._workflow import find_separation, fit_baseline
+
+    outs = ("CL", "Cm")
+    base = fit_baseline(fd, linear_baseline(outs, ("alpha", "qstar", "de")), outs, None,
+                        DiscoverConfig())
+    rec, eff = find_separation(fd, base, outs, DiscoverConfig())
+    assert eff is None and rec["run"] and not rec["named"] and not rec["evidence"]["fires"]
+
+
+# ---------------------------------------------------------------- inside discover()
+def _discover_cfg(**kw):
+    from aeroderiv_jax.discover import DiscoverConfig
+
+    return DiscoverConfig(**{"iterations": 300, "seeds": 1, "arch": "per_output:8,8", **kw})
+
+
+_RESULTS = {}
+
+
+def _discovered(on: float, tau: float, aircraft=None):
+    from aeroderiv_jax.discover import discover
+
+    key = (on, tau, aircraft is not None)
+    if key not in _RESULTS:
+        _RESULTS[key] = discover(_noisy(on, tau), aircraft, config=_discover_cfg())
+    return _RESULTS[key]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tau", [0.0, 0.5], ids=["white", "coloured"])
+def test_discover_names_hidden_stall(tau):
+    """discover() on the hidden stall (5% noise, white and coloured): flow separation named with
+    alpha* within 0.5 deg and tau2 within 25%, no other term in CL or Cm, the CL and Cm gaps
+    down by at least 60%; the entries in the issue's form in report.json, report.md."""
+    from aeroderiv_jax.discover import report_markdown
+
+    res = _discovered(1.0, tau)
+    assert {"CL", "Cm"} <= set(res.outputs)
+    eff = res.refit.effects
+    lon = [e for e in eff if e["coefficient"] in ("CL", "Cm")]
+    assert [e["name"] for e in lon] == ["CL_separation", "Cm_separation"], [e["name"] for e in eff]
+    assert all(e["kind"] == "separation" for e in lon)
+    p = lon[0]["parameters"]
+    assert abs(p["alpha_star"] - TRUTH["alpha_star"]) < 0.5 * D
+    assert abs(p["tau2"] - TRUTH["tau2"]) < 0.25 * TRUTH["tau2"]
+    for c in ("CL", "Cm"):
+        g = res.refit.gap[c]
+        assert g["after"] <= 0.4 * g["before"], (c, g)
+    rep = json.loads(json.dumps(res.report(), default=float))
+    assert rep["separation"]["named"] and rep["separation"]["evidence"]["fires"]
+    for r in rep["effects"][:2]:
+        assert set(r) >= {"coefficient", "kind", "factors", "knot", "parameters", "std_errors",
+                          "name", "sentence", "statistic"}
+        assert r["factors"] == {"alpha": 1} and r["knot"] == {"alpha": p["alpha_star"]}
+        assert set(r["parameters"]) == {"alpha_star", "a1", "tau1", "tau2"}
+        assert r["parameters"] == p and r["statistic"]["t"] == pytest.approx(
+            r["estimate"] / r["std_error"])
+        assert r["sentence"].startswith("flow separation: the lift curve breaks at alpha* = ")
+        assert r["gap_reduction"] >= 0.05
+    assert "the separation lags alpha by tau2 = " in lon[0]["sentence"]
+    md = report_markdown(res)
+    assert "| CL_separation |" in md and "flow separation: the lift curve breaks" in md
+    # no stand-in among the candidates accepted on top of the separation
+    assert not [c for c in res.naming.candidates
+                if c["accepted"] and c["coefficient"] in ("CL", "Cm")]
+
+
+@pytest.mark.slow
+def test_discover_clean_control_names_nothing():
+    """The same manoeuvre without separation (5% white noise): nothing is named, the evidence
+    is recorded with why it does not fire."""
+    res = _discovered(0.0, 0.0)
+    assert res.refit.effects == [], [e["name"] for e in res.refit.effects]
+    sep = res.separation
+    assert sep["run"] and not sep["named"] and not sep["evidence"]["fires"]
+    assert sep["reason"].startswith("the evidence does not point to flow separation")
+
+
+@pytest.mark.slow
+def test_separation_model_json_round_trip(tmp_path):
+    """model.json holds the separation (kind "separation", its parameters, the amplitude);
+    --terms reads it back as a fixed-shape term whose amplitude is refitted: the same
+    amplitude on the same flight, the evidence not rerun, nothing else named; the CLI prints
+    the sentence and writes the files."""
+    from aeroderiv_jax.discover import discover, read_model, write_report
+    from aeroderiv_jax.discover._terms import SeparationRegressor
+
+    res = _discovered(1.0, 0.0)
+    write_report(res, tmp_path / "out")
+    mj = json.loads((tmp_path / "out" / "model.json").read_text())
+    row = next(r for r in mj["coefficients"]["CL"]["terms"] if r["kind"] == "separation")
+    assert row["name"] == "CL_separation" and row["found"] is True
+    assert row["parameters"] == res.refit.effects[0]["parameters"]
+    model = read_model(tmp_path / "out" / "model.json")
+    seps = [t for t in model["CL"] if isinstance(t, SeparationRegressor)]
+    assert len(seps) == 1 and seps[0].parameter_dict == row["parameters"]
+    again = discover(_noisy(1.0, 0.0), terms=model, outputs=tuple(model),
+                     config=_discover_cfg())
+    assert again.separation["run"] is False and "already" in again.separation["reason"]
+    assert [e["name"] for e in again.refit.effects] == []
+    k = model["CL"].index(seps[0])
+    assert again.baseline.fit.theta["CL"][k] == pytest.approx(row["estimate"], rel=1e-9)
+    assert again.baseline.fit.rms("CL") == pytest.approx(res.refit.gap["CL"]["after"], rel=1e-9)
+
+
+def test_separation_term_json_validation():
+    """A separation row of model.json: validated with one line naming the field."""
+    from aeroderiv_jax.discover import model_from_json, model_to_json
+
+    p = {"alpha_star": 0.28, "a1": 26.0, "tau1": 0.0, "tau2": 0.9}
+    row = {"kind": "separation", "factors": {"alpha": 1}, "knot": {"alpha": 0.28},
+           "parameters": p, "estimate": 5.0}
+    m = model_from_json({"CL": [{"kind": "term", "factors": {}}, row]})
+    assert model_from_json(model_to_json(m)) == m
+    assert model_to_json(m)["coefficients"]["CL"]["terms"][1]["name"] == "CL_separation"
+    for bad, msg in ((dict(row, parameters=dict(p, a1=-1.0)), "a1 must be > 0"),
+                     (dict(row, knot={"alpha": 0.2}), "knot must be"),
+                     (dict(row, parameters={"a1": 2.0, "tau2": 0.1}), "alpha_star must be"),
+                     (dict(row, parameters=dict(p, tau3=1.0)), "unknown separation parameter")):
+        with pytest.raises(AeroderivError, match=msg):
+            model_from_json({"CL": [bad]})
+    with pytest.raises(AeroderivError, match="acts on CL, Cm, CD"):
+        model_from_json({"Cl": [row]})
+    with pytest.raises(AeroderivError, match="parameters are only allowed"):
+        model_from_json({"CL": [{"kind": "term", "factors": {"alpha": 1}, "parameters": p}]})
+    from aeroderiv_jax.discover._checks import check_config
+
+    with pytest.raises(AeroderivError, match="separation 1: must be True or False"):
+        check_config(_discover_cfg(separation=1))
+
+
+def test_discover_separation_switch_off():
+    """separation=False: the evidence is not run (and recorded so); a cheap synthetic flight
+    (step 1b on the step-1 baseline, as discover() runs it); with it on, the evidence runs and
+    does not fire on a linear lift curve."""
+    from aeroderiv_jax.discover._workflow import fit_baseline, find_separation
+    from aeroderiv_jax.flight import FlightData
+
+    rng = np.random.default_rng(0)
+    t = 0.04 * np.arange(600)
+    alpha = 0.1 + 0.05 * np.sin(0.5 * t)
+    de = 0.02 * np.sign(np.sin(1.3 * t))
+    q = 0.01 * np.cos(0.9 * t)
+    ch = {"alpha": alpha, "de": de, "qstar": q, "CL": 0.2 + 5 * alpha + 0.01 * rng.standard_normal(600),
+          "Cm": 0.05 - 1.0 * alpha - 1.5 * de - 10 * q + 0.001 * rng.standard_normal(600)}
+    f = FlightData(t, ch, (0,), {}, name="synthetic")
+    from aeroderiv_jax.discover import linear_baseline
+
+    outs = ("CL", "Cm")
+    model = linear_baseline(outs, ("alpha", "qstar", "de"))
+    base = fit_baseline(f, model, outs, None, _discover_cfg())
+    rec, eff = find_separation(f, base, outs, _discover_cfg(separation=False))
+    assert eff is None and rec == {"run": False, "named": False,
+                                   "reason": "turned off (separation = False)"}
+    rec, eff = find_separation(f, base, outs, _discover_cfg())
+    assert eff is None and rec["run"] and not rec["evidence"]["fires"]
+    assert find_separation(f, base, ("Cm",), _discover_cfg()) == (None, None)

@@ -2,7 +2,8 @@
 is missing, and how much the gap shrinks once it is added.
 
     aeroderiv discover FLIGHT.csv [--aircraft AIRCRAFT.json] [--outputs CY,Cl,Cn]
-        [--terms TERMS.json] [--confirm OTHER.csv ...] [--no-oem] -o OUT [--force]
+        [--terms TERMS.json] [--confirm OTHER.csv ...] [--no-oem] [--no-separation]
+        -o OUT [--force]
 
 writes OUT/report.json (effects, windows, gap), OUT/report.md, OUT/model.json (the baseline plus
 the effects found; readable by --terms) and the figures residuals.png, derivative_map.png and,
@@ -53,6 +54,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-oem", action="store_true",
                    help="no output-error refit of the model with the named effects (it runs "
                    "with --aircraft where the states are simulated)")
+    p.add_argument("--no-separation", action="store_true",
+                   help="do not test flow separation (Kirchhoff, with a down-stroke hysteresis) "
+                   "as a candidate where CL is modelled")
     p.add_argument("--iterations", type=int, default=d.iterations,
                    help=f"SCG iterations of the flexible network (default {d.iterations})")
     p.add_argument("--seeds", type=int, default=d.seeds, help=f"network seeds (default {d.seeds})")
@@ -82,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
 
     # every option, file and channel is checked before any work
     cfg = DiscoverConfig(iterations=args.iterations, seeds=args.seeds, arch=args.arch,
-                         alpha=args.alpha, t_min=args.t_min, oem=not args.no_oem)
+                         alpha=args.alpha, t_min=args.t_min, oem=not args.no_oem,
+                         separation=not args.no_separation)
     check_config(cfg)
     src = Path(args.flight)
     if not src.is_file():
@@ -145,6 +150,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {e['sentence']} ({e['estimate']:.4g} +- {e['std_error']:.3g}, "
               f"t = {e['statistic']['t']:.1f}; {e['covariance']}; closes "
               f"{100 * e['gap_reduction']:.1f}% of the {e['coefficient']} gap)")
+    sep = res.separation
+    if sep is not None and not sep.get("named") and sep.get("run"):
+        print(f"  flow separation not named: {sep['reason']}")
     for row in res.cannot_tell_apart():
         if row["kind"] == "alias":
             print(f"  cannot tell apart: {row['sentence']}")

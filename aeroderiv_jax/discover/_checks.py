@@ -99,6 +99,10 @@ def check_config(cfg) -> None:
     if not (isinstance(cfg.cv_gap_s, (int, float)) and math.isfinite(cfg.cv_gap_s)
             and cfg.cv_gap_s >= 0):
         raise AeroderivError(f"cv-gap-s {cfg.cv_gap_s!r}: must be a non-negative number")
+    for name in ("simulate", "oem", "separation"):
+        v = getattr(cfg, name)
+        if not isinstance(v, (bool, np.bool_)):
+            raise AeroderivError(f"{name} {v!r}: must be True or False")
     unknown = [c for c in cfg.candidate_channels if not isinstance(c, str)]
     if unknown or not cfg.candidate_channels:
         raise AeroderivError("candidate_channels: expected a non-empty tuple of channel names")
@@ -216,6 +220,9 @@ def prepare(flight, aircraft, outputs, terms, cfg) -> tuple[tuple[str, ...], dic
     check_config(cfg)
     varying = tuple(c for c in cfg.candidate_channels if c in flight and np.ptp(flight[c]) > 0)
     outputs, model = _checked_model(flight, outputs, terms, varying)
+    from ._terms import with_separation_channels
+
+    flight = with_separation_channels(flight, model)  # a starting model's separation regressors
     candidates, excluded = screen_channels(flight, varying)
     if not candidates:
         raise AeroderivError(f"{flight.name}: no channel moves clearly above its noise level "

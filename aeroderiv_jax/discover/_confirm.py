@@ -36,7 +36,7 @@ from .._errors import AeroderivError
 from ._checks import MIN_GAP_REDUCTION, screen_channels
 from ._select import final_statistics
 from ._stats import ols
-from ._terms import design_matrix, term_name
+from ._terms import design_matrix, term_name, with_separation_channels
 
 __all__ = ["confirm_effects", "check_confirm_flight", "ONE_FLIGHT", "CONFIRM_RULE"]
 
@@ -95,7 +95,7 @@ def confirm_effects(res, others: Sequence = (), *, names: Sequence[str] | None =
     cfg = res.config
     if isinstance(others, Mapping):
         names, others = list(others), list(others.values())
-    others = list(others)
+    others = [with_separation_channels(o, model) for o in others]  # fixed-shape regressors
     names = list(names) if names is not None else [getattr(o, "name", f"flight {i + 1}")
                                                    for i, o in enumerate(others)]
     if not others:

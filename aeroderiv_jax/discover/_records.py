@@ -60,6 +60,7 @@ class DiscoverConfig:
     simulate: bool = True
     substeps: int = 1
     oem: bool = True  # the output-error refit of the model with the named effects (_refit)
+    separation: bool = True  # flow separation as a candidate where CL is modelled (_workflow)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -168,6 +169,7 @@ class DiscoverResult:
     checks: Any = None  # what was checked before any work (_checks.Checks)
     oem: dict | None = None  # the output-error refit (_refit.oem_refit), None when not run
     confirmation: list | None = None  # per effect: confirmed on other flights (_confirm)
+    separation: dict | None = None  # the flow-separation candidate (_workflow.find_separation)
 
     def oem_report(self) -> dict | None:
         """The output-error refit's JSON record (without its arrays)."""
@@ -218,6 +220,7 @@ class DiscoverResult:
             "gap": self.refit.gap,
             "oem": self.oem_report(),
             "confirmation": self.confirmation,
+            "separation": self.separation,
             "notes": self.refit.notes,
             "threshold": {"t": self.naming.threshold, "alpha": cfg.alpha, "t_min": cfg.t_min,
                           "statistic": TEST_STATISTIC},

@@ -186,6 +186,13 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
                 sc = ", ".join(f"{z['name']} {z['delta_bic']:+.1f}" for z in e["form"]["scores"])
                 L.append(f"| {e['name']} | {sc} | {'yes' if e['form']['decided'] else 'no'} |")
     L.append("")
+    sep = rep.get("separation")
+    if sep is not None:
+        L.append("Flow separation (a candidate where CL is modelled): " + (
+            "named; its fixed shape (alpha*, a1, tau1, tau2) is held in the model and its "
+            "amplitudes refitted with the other terms." if sep.get("named") else
+            f"not named: {sep.get('reason')}."))
+        L.append("")
     L.append("## Gap (RMS of measured minus model) before and after")
     L.append("")
     L.append("| channel | before | after | change |")
@@ -363,6 +370,8 @@ def figures(res: DiscoverResult) -> dict:
     data = {c: ff.X[:, i] for i, c in enumerate(chans)}
     panels = []
     for e in after.effects:
+        if e["kind"] == "separation":  # a dynamic effect: no derivative map of its own
+            continue
         tt = _term(e["factors"], e["kind"], e.get("knot"))
         facs = sorted(tt.channels, key=_order_key)
         panels.append((e["coefficient"], facs[0], facs[1] if len(facs) > 1 else facs[0],

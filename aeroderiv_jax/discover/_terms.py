@@ -6,12 +6,17 @@ here with positive powers). A *model* is a dict ``{coefficient: [Term, ...]}``; 
 (``model.json``, the ``terms`` file of :func:`aeroderiv_jax.discover.read_model`) is
 ``{"coefficients": {"Cl": {"terms": [{"kind": "term", "factors": {"beta": 1}, "estimate":
 -0.11, "std_error": 0.001}, ...]}}}``; estimates are optional in a starting model (every term
-is refitted). This module names terms (``Cl_beta_alpha``), says them in a sentence, builds the
+is refitted). A flow separation (:class:`SeparationRegressor`, found by the workflow's step 1b)
+is a row ``{"kind": "separation", "factors": {"alpha": 1}, "knot": {"alpha": alpha_star},
+"parameters": {"alpha_star", "a1", "tau1", "tau2"}, "estimate": amplitude}``: read back, its
+shape (the parameters) is held fixed and its amplitude refitted like every other term's. This
+module names terms (``Cl_beta_alpha``), says them in a sentence, builds the
 linear baseline and the design matrix.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
@@ -37,6 +42,11 @@ __all__ = [
     "model_to_json",
     "model_from_json",
     "model_channels",
+    "SeparationRegressor",
+    "separation_regressor",
+    "separation_channels",
+    "with_separation_channels",
+    "SEPARATION_PREFIX",
 ]
 
 #: channels the workflow may build candidate terms from (those present and varying are used)
@@ -71,6 +81,110 @@ _DERIVATIVE = {
 }
 
 
+#: the prefix of the channel that holds a separation's fixed-shape regressor (computed from
+#: alpha and its rate by :func:`separation_channels`; never a candidate channel)
+SEPARATION_PREFIX = "separation_"
+_SEPARATION_COEFFICIENTS = ("CL", "Cm", "CD")
+_SEPARATION_PARAMETERS = ("alpha_star", "a1", "tau1", "tau2")
+
+
+@dataclasses.dataclass(frozen=True)
+class SeparationRegressor(Term):
+    """Kirchhoff flow separation as a term of a coefficient model: a *fixed-shape* regressor
+    whose amplitude is the term's estimate. The shape (alpha_star in rad, a1 in 1/rad, tau1 and
+    tau2 in s) is held fixed; the regressor is CL: alpha [((1 + sqrt X)/2)^2 - 1], Cm, CD:
+    (1 - X), with X = 1/2 [1 - tanh(a1 (a - alpha_star))], a = alpha - tau2 alphadot on the
+    down-stroke (and with tau1 > 0 the first-order lag tau1 Xdot + X = X0) (:mod:`._separation`).
+    Its one factor is the channel ``separation_<coefficient>`` that
+    :func:`with_separation_channels` computes from the flight's alpha (alphadot: the 8-point
+    derivative per segment); in JSON it is ``{"kind": "separation", "factors": {"alpha": 1},
+    "knot": {"alpha": alpha_star}, "parameters": {alpha_star, a1, tau1, tau2}}``."""
+
+    coefficient: str = "CL"
+    parameters: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def parameter_dict(self) -> dict[str, float]:
+        return dict(self.parameters)
+
+    @property
+    def is_linear(self) -> bool:
+        return False
+
+    def to_dict(self) -> dict:
+        p = self.parameter_dict
+        return {"kind": "separation", "factors": {"alpha": 1}, "knot": {"alpha": p["alpha_star"]},
+                "parameters": {k: float(p[k]) for k in _SEPARATION_PARAMETERS}}
+
+
+def separation_regressor(coefficient: str, parameters: Mapping, *, source: str = "separation"
+                         ) -> SeparationRegressor:
+    """The validated :class:`SeparationRegressor` of ``coefficient`` (CL, Cm or CD) with
+    ``parameters`` {alpha_star, a1, tau2[, tau1 = 0]}."""
+    if coefficient not in _SEPARATION_COEFFICIENTS:
+        raise AeroderivError(f"{source}: a separation acts on CL, Cm, CD, not {coefficient!r}")
+    if not isinstance(parameters, Mapping):
+        raise AeroderivError(f"{source}: parameters must be an object {{alpha_star, a1, tau2, "
+                             "tau1}}")
+    unknown = sorted(set(parameters) - set(_SEPARATION_PARAMETERS))
+    if unknown:
+        raise AeroderivError(f"{source}: unknown separation parameter(s) {', '.join(unknown)}")
+    p = {"tau1": 0.0, **parameters}
+    for k in _SEPARATION_PARAMETERS:
+        v = p.get(k)
+        if v is None or isinstance(v, bool) or not isinstance(v, (int, float)) \
+                or not math.isfinite(v):
+            raise AeroderivError(f"{source}: separation parameter {k} must be a finite number, "
+                                 f"got {v!r}")
+    if p["a1"] <= 0:
+        raise AeroderivError(f"{source}: a1 must be > 0, got {p['a1']!r}")
+    if p["tau1"] < 0 or p["tau2"] < 0:
+        raise AeroderivError(f"{source}: tau1 and tau2 must be >= 0")
+    return SeparationRegressor(((SEPARATION_PREFIX + coefficient, 1.0),), "separation", (),
+                               coefficient,
+                               tuple((k, float(p[k])) for k in sorted(_SEPARATION_PARAMETERS)))
+
+
+def separation_channels(flight, terms: Sequence[Term]) -> dict[str, np.ndarray]:
+    """{channel: regressor} of every :class:`SeparationRegressor` among ``terms``, from the
+    flight's alpha (rad) and its 8-point derivative per segment."""
+    from ..flight import differentiate
+    from ..sim._separation import kirchhoff_point, separation_argument, separation_increment
+
+    seps = [t for t in terms if isinstance(t, SeparationRegressor)]
+    if not seps:
+        return {}
+    if "alpha" not in flight:
+        raise AeroderivError(f"{flight.name}: a flow separation term needs channel 'alpha'")
+    alpha = np.asarray(flight["alpha"], float)
+    alphadot = differentiate(alpha, flight.t, flight.segments)
+    out = {}
+    for t in seps:
+        p = t.parameter_dict
+        X, sqrtX = kirchhoff_point(separation_argument(alpha, alphadot, p["tau2"], np),
+                                   p["alpha_star"], p["a1"], np)
+        if p["tau1"] > 0:  # the lag, exact for X0 held over each step, from X0 at each start
+            X0, X = X, np.empty_like(X)
+            starts = set(int(k) for k in flight.segments) | {0}
+            for k in range(alpha.shape[0]):
+                if k in starts:
+                    X[k] = X0[k]
+                else:
+                    w = 1.0 - math.exp(-(flight.t[k] - flight.t[k - 1]) / p["tau1"])
+                    X[k] = X[k - 1] + w * (X0[k - 1] - X[k - 1])
+            sqrtX = np.sqrt(np.clip(X, 0.0, 1.0))
+        out[t.channels[0]] = np.asarray(separation_increment(t.coefficient, 1.0, X, sqrtX, alpha),
+                                        float)
+    return out
+
+
+def with_separation_channels(flight, model: Mapping):
+    """``flight`` with the channels of the model's separation terms added (the flight itself
+    when it has none)."""
+    new = separation_channels(flight, [t for terms in model.values() for t in terms])
+    return flight.with_channels(**new) if new else flight
+
+
 def _order_key(ch: str):
     return (_NAME_ORDER.index(ch) if ch in _NAME_ORDER else len(_NAME_ORDER), ch)
 
@@ -88,6 +202,8 @@ def term_name(coefficient: str, t: Term) -> str:
     """Aerodynamic name: ``Cl_0``, ``Cl_beta``, ``Cl_beta_alpha``, ``Cn_beta^3``, ``Cl_da_break``."""
     if t.is_constant:
         return f"{coefficient}_0"
+    if isinstance(t, SeparationRegressor):
+        return f"{coefficient}_separation"
     parts = []
     for ch, n in sorted(t.factors, key=lambda f: _order_key(f[0])):
         s = short_channel(ch)
@@ -194,7 +310,10 @@ def linear_baseline(outputs: Sequence[str], available: Sequence[str]) -> Model:
 
 
 def model_channels(model: Mapping) -> set[str]:
-    return {ch for terms in model.values() for t in terms for ch in t.channels}
+    """The measured channels a model needs (a separation term: alpha, from which its own
+    channel is computed)."""
+    return {ch for terms in model.values() for t in terms
+            for ch in (("alpha",) if isinstance(t, SeparationRegressor) else t.channels)}
 
 
 def model_to_json(model: Mapping, estimates: Mapping | None = None,
@@ -220,6 +339,22 @@ def model_to_json(model: Mapping, estimates: Mapping | None = None,
     return {"coefficients": out}
 
 
+def _separation_from_json(c: str, r: Mapping, where: str) -> SeparationRegressor:
+    if r.get("factors", {"alpha": 1}) != {"alpha": 1}:
+        raise AeroderivError(f"{where}: a separation's factors are {{\"alpha\": 1}}")
+    p = r.get("parameters")
+    if not isinstance(p, Mapping):
+        raise AeroderivError(f"{where}: a separation needs parameters {{alpha_star, a1, tau2, "
+                             "tau1}")
+    t = separation_regressor(c, p, source=where)
+    k = r.get("knot")
+    if k is not None and (not isinstance(k, Mapping) or set(k) != {"alpha"}
+                          or not isinstance(k["alpha"], (int, float))
+                          or abs(k["alpha"] - t.parameter_dict["alpha_star"]) > 1e-12):
+        raise AeroderivError(f"{where}: the knot must be {{\"alpha\": alpha_star}}")
+    return t
+
+
 def model_from_json(d, *, source: str = "terms") -> Model:
     """A model from its JSON form (``{"coefficients": {C: {"terms": [...]}}}``, or the shorter
     ``{C: [term, ...]}``)."""
@@ -239,10 +374,17 @@ def model_from_json(d, *, source: str = "terms") -> Model:
             if not isinstance(r, Mapping):
                 raise AeroderivError(f"{where}: expected an object")
             unknown = sorted(set(r) - {"kind", "factors", "knot", "estimate", "std_error",
-                                        "name", "found", "coefficient", "value"})
+                                        "name", "found", "coefficient", "value", "parameters",
+                                        "std_errors"})
             if unknown:
                 raise AeroderivError(f"{where}: unknown field(s) {', '.join(unknown)}")
-            t = term(r.get("factors"), r.get("kind", "term"), r.get("knot"), source=where)
+            if r.get("kind") == "separation":
+                t = _separation_from_json(str(c), r, where)
+            else:
+                if "parameters" in r:
+                    raise AeroderivError(f"{where}: parameters are only allowed for kind "
+                                         "'separation'")
+                t = term(r.get("factors"), r.get("kind", "term"), r.get("knot"), source=where)
             if t in terms:
                 raise AeroderivError(f"{where}: term {term_name(c, t)} listed twice")
             terms.append(t)

@@ -7,6 +7,15 @@ Four steps, each a function of the flight returning one record (:mod:`._records`
    longitudinal data; or a starting model such as a ``model.json``) fitted by the
    equation-error method (least squares, coloured-residual standard errors), and, with an
    aircraft, simulated with the sensitivities of the states (:mod:`._simulate`).
+1b. **Flow separation** (:func:`find_separation`). Where CL is modelled and alpha varies, the
+   evidence of :func:`._separation.separation_evidence` (the lift-curve slope collapsing beyond
+   a knot and a down-stroke hysteresis) is tested on the step-1 baseline; when it fires and
+   :func:`._separation.separation_effect` accepts the output-error estimate (coloured t, block
+   CV, gap), the separation joins the model *before* step 2: each coefficient it acts on gets a
+   fixed-shape regressor (:class:`._terms.SeparationRegressor`: alpha_star, a1, tau1, tau2 held
+   at the output-error estimates, its amplitude refitted with the other terms by least squares)
+   and step 2 names the ordinary terms on top of that model, so no product, power or break is
+   named for what the separation explains. ``config.separation`` turns it off.
 2. **Naming the missing effect** (:func:`name_effects` -> :class:`Naming`). A general network
    over all candidate channels (:mod:`._network`) ranks pairs of channels by the curvature its
    PDM Hessians show; each pair becomes candidate terms, tested by forward selection per
@@ -50,10 +59,11 @@ from ._checks import chain_margin, prepare
 from ._select import FORM_DECISIVE, check_rank, proposals, select_terms
 from ._simulate import STATES, simulate_model
 from ._stats import andrews_lag, diff_noise_std, excess_windows, hac_covariance, ols
-from ._terms import Model, design_matrix, linear_baseline, term_name, term_sentence
+from ._terms import (Model, SeparationRegressor, design_matrix, linear_baseline, model_channels,
+                     separation_regressor, term_name, term_sentence, with_separation_channels)
 
-__all__ = ["discover", "default_outputs", "fit_model", "fit_baseline", "name_effects", "refit",
-           "output_error_refit", "locate_disagreement"]
+__all__ = ["discover", "default_outputs", "fit_model", "fit_baseline", "find_separation",
+           "name_effects", "refit", "output_error_refit", "locate_disagreement"]
 
 _LATERAL = ("CY", "Cl", "Cn")
 _LONGITUDINAL = ("CL", "Cm")
@@ -118,6 +128,87 @@ def fit_baseline(flight: FlightData, model: Model, outputs: Sequence[str],
     sim = (_simulate(flight, fit, aircraft, cfg, True)
            if _simulates(aircraft, outputs, cfg, checks) else None)
     return Baseline(fit, sim)
+
+
+# --- 1b. flow separation -----------------------------------------------------------------
+
+_SEPARATION_COEFS = ("CL", "Cm", "CD")
+
+
+def has_separation(model: Mapping) -> bool:
+    return any(isinstance(t, SeparationRegressor) for terms in model.values() for t in terms)
+
+
+def find_separation(flight: FlightData, baseline: Baseline, outputs: Sequence[str],
+                    cfg: DiscoverConfig):
+    """Step 1b (module docstring): (record, effect). ``record``: None where separation is no
+    candidate (CL not modelled, alpha absent or constant), else {run, reason, evidence, named,
+    parameters, std_errors, tests, gap, cv}; ``effect``: the accepted
+    :class:`._separation.SeparationEffect` (acting on the modelled coefficients among CL, Cm,
+    CD) or None."""
+    from ._separation import SeparationConfig, separation_effect, separation_evidence
+
+    if "CL" not in outputs or "alpha" not in flight or not np.ptp(flight["alpha"]) > 0:
+        return None, None
+    if not cfg.separation:
+        return {"run": False, "named": False, "reason": "turned off (separation = False)"}, None
+    if has_separation(baseline.fit.model):
+        return {"run": False, "named": False,
+                "reason": "the starting model holds a flow separation already"}, None
+    scfg = SeparationConfig(coefficients=tuple(c for c in _SEPARATION_COEFS if c in outputs))
+    try:
+        ev = separation_evidence(flight, baseline, config=scfg)
+    except AeroderivError as e:
+        return {"run": False, "named": False, "reason": str(e)}, None
+    rec = {"run": True, "named": False, "evidence": ev.to_dict(), "config": scfg.to_dict()}
+    if not ev.fires:
+        rec["reason"] = "the evidence does not point to flow separation: " + "; ".join(ev.reasons)
+        return rec, None
+    eff = separation_effect(flight, baseline, config=scfg, evidence=ev)
+    if eff is None:
+        rec["reason"] = ("the evidence fires but the separation fails its test in CL (coloured "
+                         "t, block cross-validation, gap)")
+        return rec, None
+    rec.update(named=True, reason="named", parameters=eff.parameters, std_errors=eff.std_errors,
+               coefficients=list(eff.coefficients), tests=eff.tests, gap=eff.gap, cv=eff.cv,
+               likelihood_ratio_lag=eff.likelihood_ratio)
+    return rec, eff
+
+
+def separation_model(model: Model, effect) -> Model:
+    """``model`` with a fixed-shape separation regressor appended in each coefficient the
+    effect acts on."""
+    p = {k: float(effect.parameters[k]) for k in ("alpha_star", "a1", "tau1", "tau2")}
+    return {c: list(model[c]) + ([separation_regressor(c, p)] if c in effect.coefficients else [])
+            for c in model}
+
+
+def _separation_rows(effect, fit: Fit, data) -> list[dict]:
+    """The report rows of a separation (:meth:`._separation.SeparationEffect.entries`, the
+    issue's form) with, as for every effect, the least-squares amplitude of the final model
+    (its fixed-shape regressor, the shape held) and the gap it closes there."""
+    from ._separation import SEPARATION_COVARIANCE
+
+    rows = []
+    for e in effect.entries():
+        c = e["coefficient"]
+        if c not in fit.model:
+            continue
+        terms = fit.model[c]
+        k = next(i for i, t in enumerate(terms) if isinstance(t, SeparationRegressor))
+        A = design_matrix(terms, data)
+        y = np.asarray(data[c], float)
+        r0 = ols(np.delete(A, k, axis=1), y)[1]
+        g0, g1 = float(np.sqrt(np.mean(r0**2))), fit.rms(c)
+        lag = (fit.lags or {}).get(c)
+        e.update(covariance=SEPARATION_COVARIANCE, gap_reduction=1.0 - g1 / g0 if g0 > 0 else 0.0,
+                 aliases=[], form=None, knot_interval=None,
+                 least_squares={"estimate": float(fit.theta[c][k]),
+                                "std_error": float(fit.std_errors[c][k]),
+                                "covariance": ("least squares with the shape held, Newey-West "
+                                               f"HAC covariance (Bartlett, lag {lag})")})
+        rows.append(e)
+    return rows
 
 
 # --- 2. naming the missing effect ---------------------------------------------------------
@@ -227,12 +318,15 @@ def _diverged_at(t, x):
 
 
 def refit(flight: FlightData, baseline: Baseline, naming: Naming, aircraft: Aircraft | None,
-          cfg: DiscoverConfig) -> Refit:
-    """Step 3 (module docstring)."""
+          cfg: DiscoverConfig, separation=None) -> Refit:
+    """Step 3 (module docstring). ``separation``: the accepted separation of step 1b (its
+    rows come first; ``naming.model`` holds its regressors and ``flight`` their channels)."""
     before = baseline.fit
     outputs = tuple(before.model)
     fit = fit_model(naming.model, flight.channels, outputs, flight.segments)
-    effects = [_effect_row(f, fit, naming.threshold) for f in naming.found]
+    effects = (_separation_rows(separation, fit, flight.channels) if separation is not None
+               else [])
+    effects += [_effect_row(f, fit, naming.threshold) for f in naming.found]
     gap = {c: {"before": before.rms(c), "after": fit.rms(c)} for c in outputs}
     sim, notes = None, []
     if baseline.simulation is not None:
@@ -332,7 +426,7 @@ def _checked_model(flight, outputs, terms, channels) -> tuple[tuple[str, ...], M
             raise AeroderivError(f"{flight.name}: no coefficient channel {c!r}")
     model = ({c: list(terms[c]) for c in outputs} if terms is not None
              else linear_baseline(outputs, channels))
-    need = set(outputs) | set(channels) | {ch for c in outputs for t in model[c] for ch in t.channels}
+    need = set(outputs) | set(channels) | model_channels({c: model[c] for c in outputs})
     for ch in sorted(need):
         if not np.all(np.isfinite(flight[ch])):
             raise AeroderivError(f"{flight.name}: channel {ch!r} has NaN or inf")
@@ -376,21 +470,32 @@ def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
     (:func:`._confirm.confirm_effects`; a mapping names them by its keys, a sequence by the
     flights' names; empty: every effect is "unconfirmed: one flight").
     With the states simulated, the model with the named effects is refitted by output error
-    (:func:`output_error_refit`; ``config.oem``).
+    (:func:`output_error_refit`; ``config.oem``). Where CL is modelled, flow separation is a
+    candidate (:func:`find_separation`, step 1b; ``config.separation``); a starting model's
+    separation (``model.json``) is a fixed-shape term whose amplitude is refitted. The
+    separation's regressors are channels ``separation_<coefficient>`` of the result's flight;
+    in the simulation of the states they are inputs computed from the measured alpha.
     """
     cfg = config
     # every setting, channel and the simulation's inputs are checked before any work
     outputs, model, _varying, checks = prepare(flight, aircraft, outputs, terms, cfg)
     channels = checks.candidates
+    flight = with_separation_channels(flight, model)  # a starting model's separation
     baseline = fit_baseline(flight, model, outputs, aircraft, cfg, checks)
-    naming = name_effects(flight, baseline, channels, cfg)
-    refitted = refit(flight, baseline, naming, aircraft, cfg)
+    sep_record, sep = find_separation(flight, baseline, outputs, cfg)
+    base_naming = baseline
+    if sep is not None:  # the separation joins the model before the ordinary terms are named
+        model = separation_model(model, sep)
+        flight = with_separation_channels(flight, model)
+        base_naming = Baseline(fit_model(model, flight.channels, outputs, flight.segments), None)
+    naming = name_effects(flight, base_naming, channels, cfg)
+    refitted = refit(flight, baseline, naming, aircraft, cfg, sep)
     if checks.simulation_note:
         refitted = refitted._replace(notes=[checks.simulation_note] + list(refitted.notes))
     disagreement = locate_disagreement(flight, baseline, refitted, cfg, checks.margin)
     oem_fit = output_error_refit(flight, refitted, aircraft, cfg)
     res = DiscoverResult(flight, outputs, channels, cfg, baseline, naming, refitted, disagreement,
-                         checks, oem_fit)
+                         checks, oem_fit, separation=sep_record)
     from ._confirm import confirm_effects
 
     if isinstance(confirm, Mapping):
