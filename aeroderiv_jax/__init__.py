@@ -33,8 +33,8 @@ from .flight import write_csv as write_csv
 # ``aeroderiv_jax.study.study``, ``aeroderiv_jax.discover.discover``, ...) and the everyday
 # functions. The training, study and discovery entry points keep their subpackage's name, so
 # ``import aeroderiv_jax.train as T`` still gives the package.
-_SUBPACKAGES = ("derivs", "discover", "explore", "fitting", "flight", "nn", "nonlinear", "oem",
-                "report", "reproduce", "sim", "study", "train")
+_SUBPACKAGES = ("derivs", "discover", "explore", "fitting", "flight", "neural_oem", "nn", "nonlinear",
+                "oem", "report", "reproduce", "sim", "study", "train")
 _LAZY = {
     "pdm": "derivs", "pdm_hessian": "derivs", "pdm_seeds": "derivs", "delta_method": "derivs",
     "results_table": "derivs", "check_chain_rule": "derivs",

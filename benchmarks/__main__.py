@@ -43,6 +43,7 @@ BENCHMARKS = (
     ("pdm", "bench_pdm", "PDM against the delta method"),
     ("study", "bench_study", "multi-seed study throughput"),
     ("oem", "bench_oem", "output error: jacfwd sensitivities against finite differences (TC01)"),
+    ("neural_oem", "bench_neural_oem", "neural output error: time per iteration and memory (Ail1+Rud1)"),
     ("end_to_end", "bench_end_to_end", "aeroderiv reproduce, wall time"),
 )
 

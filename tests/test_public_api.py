@@ -16,8 +16,8 @@ TOP = {
 LAZY = {"pdm", "pdm_hessian", "pdm_seeds", "delta_method", "results_table", "check_chain_rule",
         "FitConfig", "fit_flight", "seed_keys", "StudyConfig", "TrainResult", "Status",
         "simulate_flight"}
-SUBPACKAGES = {"derivs", "discover", "explore", "fitting", "flight", "nn", "oem", "report",
-               "reproduce", "sim", "study", "train"}
+SUBPACKAGES = {"derivs", "discover", "explore", "fitting", "flight", "neural_oem", "nn", "oem",
+               "report", "reproduce", "sim", "study", "train"}
 
 
 def test_lazy_top_level_names_are_the_subpackages_objects():
@@ -100,11 +100,30 @@ def test_top_level_names():
                                "init_study_params", "seed_keys"]),
     ("aeroderiv_jax.discover", ["discover", "write_report"]),
     ("aeroderiv_jax.study", ["study", "StudyConfig", "seed_keys", "seed_mesh", "seed_statistics"]),
+    ("aeroderiv_jax.neural_oem", ["neural_lateral_6dof", "output_error_cost", "simulate_all",
+                                  "train_output_error", "NeuralOemConfig", "NeuralOemResult",
+                                  "fit_output_error", "NeuralOemFit", "neural_oem_tables",
+                                  "neural_oem_hessians", "segment_regressors", "NETWORK_INPUTS",
+                                  "NETWORK_OUTPUTS", "NEURAL_OEM_METHODS"]),
 ])
 def test_package_names(mod, names):
     m = importlib.import_module(mod)
     missing = [n for n in names if not hasattr(m, n)]
     assert not missing
+
+
+def test_neural_oem_names_exactly():
+    import aeroderiv_jax.neural_oem as NO
+
+    assert set(NO.__all__) == {
+        "NETWORK_INPUTS", "NETWORK_OUTPUTS", "NEURAL_OEM_METHODS", "NeuralOemConfig", "NeuralOemFit",
+        "NeuralOemResult", "fit_output_error", "neural_lateral_6dof", "neural_oem_hessians",
+        "neural_oem_tables", "output_error_cost", "segment_regressors", "simulate_all",
+        "train_output_error",
+    }
+    assert all(hasattr(NO, n) for n in NO.__all__)
+    for n in NO.__all__:
+        assert n in NO.__doc__, n
 
 
 def test_jaxopt_only_behind_its_adapter():

@@ -41,7 +41,8 @@ from ..aircraft import ATTAS, Aircraft
 from ..sim._eom import G0
 from ._model import OemData, OemModel, check_finite_channels, oem_data, selected_segments
 
-__all__ = ["lateral_6dof", "lateral_6dof_data", "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
+__all__ = ["lateral_6dof", "lateral_6dof_data", "lateral_equations", "rate_regressors",
+           "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
 
 _VARS = ("0", "beta", "p", "r", "da", "dr")
 _COEFS = ("CY", "Cl", "Cn")
@@ -58,19 +59,20 @@ def _start_values() -> dict:
     return {f"{c}_{v}": float(ATTAS_DERIVATIVES[f"{c}_{v}"]) for c in _COEFS for v in _VARS}
 
 
-@functools.lru_cache(maxsize=8)
-def _functions(ac: Aircraft, g: float):
-    m, S, b, lref = ac.mass, ac.S, ac.span, ac.lateral_ref_length
+def lateral_equations(ac: Aircraft, g: float, coefs):
+    """The state and output equations of the module docstring with the aerodynamic model
+    ``coefs(x, u, theta) -> (CY, Cl, Cn)`` (x: beta, p, r, phi; u: :data:`LATERAL_6DOF_INPUTS`).
+
+    Returns ``(state, output)`` for an :class:`OemModel`. ``theta`` is whatever ``coefs`` reads
+    (a dict of Table 2's derivatives here, a network's weights in
+    :mod:`aeroderiv_jax.neural_oem`), plus the output biases ``by_*`` when it is a mapping that
+    holds them (absent: 0).
+    """
+    m, S, lref = ac.mass, ac.S, ac.lateral_ref_length
     Ixx, Iyy, Izz, Ixz = ac.Ixx, ac.Iyy, ac.Izz, ac.Ixz
     rx, ry, rz = (float(c) for c in ac.aero_ref_point)
     ey = float(ac.engine_y)
     det = Ixx * Izz - Ixz * Ixz
-
-    def coefs(x, u, th):
-        beta, p, r = x[0], x[1], x[2]
-        da, dr, V = u[0], u[1], u[2]
-        reg = dict(beta=beta, p=p * b / (2 * V), r=r * b / (2 * V), da=da, dr=dr)
-        return [th[f"{c}_0"] + sum(th[f"{c}_{v}"] * reg[v] for v in _VARS[1:]) for c in _COEFS]
 
     def state(x, u, th):
         beta, p, r, phi = x[0], x[1], x[2], x[3]
@@ -90,13 +92,35 @@ def _functions(ac: Aircraft, g: float):
         phidot = p + (q * sph + r * cph) * jnp.tan(theta)
         return jnp.stack([betadot, pdot, rdot, phidot])
 
+    def bias(th, name):
+        return th[name] if isinstance(th, dict) and name in th else 0.0
+
     def output(x, u, th):
         CY = coefs(x, u, th)[0]
         ay = u[6] * S * CY / m
-        return jnp.stack([x[0] + th["by_beta"], x[1] + th["by_p"], x[2] + th["by_r"],
-                          x[3] + th["by_phi"], ay + th["by_ay"]])
+        return jnp.stack([x[0] + bias(th, "by_beta"), x[1] + bias(th, "by_p"),
+                          x[2] + bias(th, "by_r"), x[3] + bias(th, "by_phi"),
+                          ay + bias(th, "by_ay")])
 
     return state, output
+
+
+def rate_regressors(x, u, span: float):
+    """(beta, p*, r*, da, dr) of one sample: p* = p b/(2V), r* = r b/(2V) with b the full span."""
+    V = u[2]
+    return x[0], x[1] * span / (2 * V), x[2] * span / (2 * V), u[0], u[1]
+
+
+@functools.lru_cache(maxsize=8)
+def _functions(ac: Aircraft, g: float):
+    b = ac.span
+
+    def coefs(x, u, th):
+        beta, ps, rs, da, dr = rate_regressors(x, u, b)
+        reg = dict(beta=beta, p=ps, r=rs, da=da, dr=dr)
+        return [th[f"{c}_0"] + sum(th[f"{c}_{v}"] * reg[v] for v in _VARS[1:]) for c in _COEFS]
+
+    return lateral_equations(ac, g, coefs)
 
 
 def lateral_6dof(aircraft: Aircraft = ATTAS, *, biases: bool = False, g: float = G0) -> OemModel:

@@ -1,0 +1,232 @@
+"""Neural output error: the paper's network trained inside the lateral equations of motion.
+
+Small sizes: short pieces of the noise-free twin's aileron and rudder manoeuvres, few iterations.
+The tests that train (a coefficient fit, then output error: two programs to compile, about a
+minute on 2 cores) are marked slow and share one compiled training program (the same shapes and
+configuration); the fast lane checks the gradient, the model and the errors on an untrained
+network.
+"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from aeroderiv_jax import AeroderivError
+from aeroderiv_jax import neural_oem as N
+from aeroderiv_jax.aircraft import ATTAS
+from aeroderiv_jax.fitting import FitConfig, fit_flight
+from aeroderiv_jax.oem import lateral_6dof_data
+from aeroderiv_jax.sim import manoeuvres_by_name, simulate_flight
+from aeroderiv_jax.train import Status
+
+ITERS = 15
+KEYS = ("CY_beta", "CY_p", "CY_r", "CY_dr", "Cl_beta", "Cl_p", "Cl_r", "Cl_da", "Cl_dr",
+        "Cn_beta", "Cn_p", "Cn_r", "Cn_dr")
+
+
+@pytest.fixture(scope="module")
+def twin():
+    """The noise-free twin, bank-to-bank and rudder doublet, 6 s of each (2 segments)."""
+    f = simulate_flight(noise=None, manoeuvres=manoeuvres_by_name(["ail", "rud"]))
+    return f.select(np.r_[140:290, 751 + 150:751 + 300])
+
+
+@pytest.fixture(scope="module")
+def start(twin):
+    """The paper's networks fitted on the coefficients, briefly (a rough start), 2 seeds."""
+    return fit_flight(twin, FitConfig(iterations=150, seeds=2))
+
+
+@pytest.fixture(scope="module")
+def untrained(twin):
+    """The paper's networks (2 seeds) at their initial weights with the coefficient fit's Eq. 13
+    scalings, no training: for the tests that need a network, not a fit (fast lane)."""
+    from aeroderiv_jax.fitting import init_seed_params, prepare_arrays
+    from aeroderiv_jax.nn import Model, fit_scaling
+
+    cfg = FitConfig(seeds=2)
+    X, Y = prepare_arrays(twin, cfg.inputs, cfg.outputs)
+    layout, _, params = init_seed_params(cfg, X.shape[1], Y.shape[1])
+    return Model(params, fit_scaling(X, cfg.inputs), fit_scaling(Y, cfg.outputs), cfg.inputs,
+                 cfg.outputs, cfg.gain, layout)
+
+
+@pytest.fixture(scope="module")
+def trained(twin, start):
+    data = lateral_6dof_data(twin)
+    return N.train_output_error(start.model, data, ATTAS, N.NeuralOemConfig(iterations=ITERS))
+
+
+def _problem(twin, net, x0="estimate"):
+    from aeroderiv_jax.neural_oem import _train
+
+    data = lateral_6dof_data(twin)
+    cfg = N.NeuralOemConfig(x0=x0)
+    model, template, params, args, _ = _train._problem(net, data, ATTAS, cfg, 9.80665)
+    p = jax.tree_util.tree_map(lambda a: a[0], params)
+    kw = dict(model=model, template=template, dt=data.dt)
+    return p, args, kw
+
+
+def test_gradient_through_integration_equals_central_differences(twin, untrained):
+    """Reverse mode through the RK4 recursion against central differences, float64, 1e-6
+    relative: along random directions in all weights and initial states, and per weight of the
+    output layer."""
+    p, args, kw = _problem(twin, untrained)
+    p = dict(p, dx0=p["dx0"] + 0.3)  # initial states off the data: their gradient is not ~0
+    cost = jax.jit(lambda q: N.output_error_cost(q, args, **kw))
+    J, g = jax.jit(jax.value_and_grad(lambda q: N.output_error_cost(q, args, **kw)))(p)
+    assert np.isfinite(J)
+    flat, unravel = jax.flatten_util.ravel_pytree(p)
+    gflat = jax.flatten_util.ravel_pytree(g)[0]
+    eps = np.finfo(np.float64).eps
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        d = rng.standard_normal(flat.shape)
+        d /= np.linalg.norm(d)
+        h = eps ** (1 / 3) * max(1.0, float(jnp.max(jnp.abs(flat))))
+        fd = (cost(unravel(flat + h * d)) - cost(unravel(flat - h * d))) / (2 * h)
+        ad = float(gflat @ d)
+        assert abs(fd - ad) <= 1e-6 * abs(ad), (fd, ad)
+    last = p["w"][-1]  # (3 outputs, 14, 1): every weight of the output layers
+    for idx in [(0, 0, 0), (1, 5, 0), (2, 13, 0)]:
+        e = np.zeros(last.shape)
+        e[idx] = 1.0
+        h = eps ** (1 / 3) * max(1.0, abs(float(last[idx])))
+        plus = dict(p, w=p["w"][:-1] + (last + h * e,))
+        minus = dict(p, w=p["w"][:-1] + (last - h * e,))
+        fd = (cost(plus) - cost(minus)) / (2 * h)
+        ad = float(g["w"][-1][idx])
+        assert abs(fd - ad) <= 1e-6 * max(abs(ad), float(jnp.max(jnp.abs(g["w"][-1])))), (idx, fd, ad)
+
+
+@pytest.mark.slow
+def test_training_from_the_coefficient_fit_lowers_the_output_error_cost(trained):
+    r = trained
+    assert r.status.shape == (2,) and r.ok.all(), r.message
+    assert np.all(r.cost < r.start_cost)
+    h = r.history[:, : ITERS + 1]
+    assert np.all(np.diff(h, axis=1) <= 0)  # SCG accepts only steps that lower J
+    assert np.allclose(h[:, 0], r.start_cost)
+    # the recorded cost is J of the returned weights and initial states (one program, again)
+    v = np.concatenate(r.z)[None] - np.concatenate(r.y, axis=1)
+    J = 0.5 * np.sum(np.log(np.mean(v * v, axis=1)), axis=1)
+    np.testing.assert_allclose(J, r.cost, rtol=1e-10)
+    assert r.x0.shape == (2, 2, 4) and r.memory.get("total", 1) > 0
+
+
+@pytest.mark.slow
+def test_derivatives_tables_and_hessians(trained, twin):
+    t = N.neural_oem_tables(trained)
+    assert set(KEYS) <= set(t["PDM"]) and set(KEYS) <= set(t["PDM_seeds"])
+    assert all(np.isfinite(t["PDM"][k]["avg"]) for k in KEYS)
+    X = N.segment_regressors(trained.data, ATTAS)
+    assert X.shape == (sum(z.shape[0] for z in trained.z), 5)
+    np.testing.assert_allclose(X[:, 1], np.concatenate([twin["pstar"][s] for s in twin.segment_slices()]),
+                               rtol=1e-12)
+    H = N.neural_oem_hessians(trained)
+    assert set(H) == {"CY", "Cl", "Cn"} and len(H["Cl"]) == 15
+
+
+@pytest.mark.slow
+def test_a_diverging_start_is_a_status_not_an_exception(twin, start):
+    huge = start.model.params[:-1] + (start.model.params[-1] * 1e300,)
+    r = N.train_output_error(start.model.replace(params=huge), lateral_6dof_data(twin), ATTAS,
+                             N.NeuralOemConfig(iterations=ITERS))
+    assert np.all(r.status == int(Status.NONFINITE)) and not r.ok.any()
+    assert np.all(r.iterations == 0)
+
+
+def test_bad_input_is_one_clear_error(twin, untrained):
+    with pytest.raises(AeroderivError, match="method"):
+        N.NeuralOemConfig(method="adam")
+    with pytest.raises(AeroderivError, match="x0"):
+        N.NeuralOemConfig(x0="zeros")
+    wrong = untrained.replace(inputs=("alpha", "pstar", "rstar", "da", "dr"))
+    with pytest.raises(AeroderivError, match="beta, pstar, rstar, da, dr"):
+        N.train_output_error(wrong, lateral_6dof_data(twin), ATTAS)
+
+
+def test_the_hybrid_model_is_lateral_6dof_with_the_networks_coefficients(twin, untrained):
+    """At any (x, u) the hybrid model's equations are lateral_6dof's with CY, Cl, Cn the
+    network's prediction at (beta, p*, r*, da, dr): lateral_6dof with those as constants."""
+    from aeroderiv_jax.nn import predict, seed_slice
+    from aeroderiv_jax.oem import lateral_6dof
+
+    lin, hyb = lateral_6dof(), N.neural_lateral_6dof(ATTAS)
+    net = seed_slice(untrained, 1)
+    data = lateral_6dof_data(twin)
+    for k in (0, 77):
+        x, u = jnp.asarray(data.z[1][k, :4]), jnp.asarray(data.u[1][k])
+        b, V = ATTAS.span, u[2]
+        c = predict(net, jnp.stack([x[0], x[1] * b / (2 * V), x[2] * b / (2 * V), u[0], u[1]]))
+        th = {n: 0.0 for n in lin.start}
+        th.update(CY_0=c[0], Cl_0=c[1], Cn_0=c[2])
+        np.testing.assert_allclose(hyb.state(x, u, net), lin.state(x, u, th), rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(hyb.output(x, u, net), lin.output(x, u, th), rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_twin_check_small(twin):
+    """The twin, noise-free; the start is the paper's coefficient fit through the paper's chain
+    (its bias is in the start), output error on 2 x 6 s of the exact CG channels, 40 iterations.
+    Truth-based: the derivatives the short manoeuvres determine well (CY_beta, Cl_beta, Cl_p,
+    Cl_da, Cn_beta, Cn_dr) are within 5% of the truth after training, and the output-error cost
+    fell. A sanity check that the training keeps the network physical, not an accuracy claim:
+    on this machine 40 iterations move the derivatives by tenths of a percent (the twin
+    benchmark, benchmarks/README.md)."""
+    full = simulate_flight(noise=None, manoeuvres=manoeuvres_by_name(["ail", "rud"]))
+    truth = full.meta["truth"]
+    from aeroderiv_jax.flight import coefficients_from_raw
+
+    coef = coefficients_from_raw(full, ATTAS, chain="paper")
+    fit = N.fit_output_error(coef, twin, ATTAS, fit_config=FitConfig(iterations=3000, seeds=1),
+                             config=N.NeuralOemConfig(iterations=40))
+    r = fit.result
+    assert r.ok.all() and np.all(r.cost < r.start_cost)
+    for k in ("CY_beta", "Cl_beta", "Cl_p", "Cl_da", "Cn_beta", "Cn_dr"):
+        assert abs(fit.tables["PDM"][k]["avg"] / truth[k] - 1) <= 0.05, (k, fit.tables["PDM"][k], truth[k])
+
+
+@pytest.mark.slow
+def test_cli_fit_by_output_error(tmp_path, twin):
+    from _cli import run_cli
+
+    from aeroderiv_jax.flight import write_csv
+
+    path = tmp_path / "flight.csv"
+    write_csv(path, twin, sidecar=True)
+    out = tmp_path / "oe"
+    r = run_cli("fit", path, "--by", "output-error", "--iterations", 60, "--seeds", 2,
+                "--oe-iterations", ITERS, "-o", out)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "derivatives.json").read_text())
+    assert doc["by"] == "output-error" and {"PDM", "PDM_coefficients", "EEM", "truth"} <= set(doc)
+    train = json.loads((out / "train.json").read_text())
+    oe = train["output_error"]
+    assert len(oe["final_cost"]) == 2 and all(c <= s for c, s in zip(oe["final_cost"], oe["start_cost"]))
+    assert (out / "model.npz").is_file()
+    assert (out / "segment_0.png").is_file() and (out / "segment_1.png").is_file()
+    from aeroderiv_jax import load_model
+
+    assert load_model(out / "model.npz").model.params[0].shape[0] == 2
+
+
+def test_cli_names_the_missing_channels(tmp_path, twin):
+    from _cli import run_cli
+
+    from aeroderiv_jax.flight import write_csv
+
+    bad = twin.select(slice(0, 300))
+    del bad.channels["phi"]
+    del bad.channels["ay"]
+    path = tmp_path / "bad.csv"
+    write_csv(path, bad)
+    r = run_cli("fit", path, "--by", "output-error", "-o", tmp_path / "o")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "phi" in lines[0] and "ay" in lines[0], r.stderr
+    assert not (tmp_path / "o").exists()
