@@ -31,3 +31,21 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         if o.get("output_type") == "error"
     ]
     assert not errors
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_committed_with_outputs(path):
+    """A reader sees the results before running anything: every code cell that ran has its
+    outputs (from a full-size run), at least one figure is an inline image, no cell failed, and
+    no output carries a path of the machine that ran it."""
+    import json
+    import re
+
+    nb = json.loads(path.read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert code and all(c.get("execution_count") for c in code), "not executed in full"
+    outs = [o for c in code for o in c.get("outputs", [])]
+    assert not [o for o in outs if o.get("output_type") == "error"]
+    assert any("image/png" in o.get("data", {}) for o in outs), "no figure in the outputs"
+    text = json.dumps(outs)
+    assert not re.findall(r"(?:/work/|/tmp/|/home/|/root/)[\w./-]+", text)
