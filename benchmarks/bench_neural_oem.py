@@ -91,27 +91,30 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
         "chain PDM": [chain[k]["avg"] for k in keys], "EEM": [e[k]["avg"] for k in keys],
         "oem_crb": [oem_res.crb[k] for k in keys],
         "oe_status": res.status.tolist(), "oe_cost": res.cost.tolist(),
+        "oe_iterations": res.iterations.tolist(),
         "oe_start_cost": res.start_cost.tolist(), "oe_seconds_per_iteration": res.seconds_per_iteration,
         "oe_compile_seconds": res.compile_seconds, "oem_status": oem_res.status.name,
     }
 
 
 def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterations: int = 300,
-             log=print) -> dict:
+             log=print, oe_method: str = "scg") -> dict:
     t0 = time.perf_counter()
     truth = simulate_flight(ATTAS, seed=0, noise=None).meta["truth"]
     keys = [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
     T = [truth[k] for k in keys]
     fc = FitConfig(iterations=iterations, seeds=seeds)
-    oc = NeuralOemConfig(iterations=oe_iterations)
+    oc = NeuralOemConfig(iterations=oe_iterations, method=oe_method)
     rows = []
     for r in range(draws):
         rows.append(one_draw(r, keys, fc, oc))
         log(f"  draw {r + 1}/{draws} done ({time.perf_counter() - t0:.0f} s; output error "
-            f"{rows[-1]['oe_seconds_per_iteration'] * 1e3:.0f} ms/iteration)")
+            f"{rows[-1]['oe_seconds_per_iteration'] * 1e3:.0f} ms/iteration, status "
+            f"{rows[-1]['oe_status']}, iterations {rows[-1]['oe_iterations']})")
     crb = np.mean([x["oem_crb"] for x in rows], axis=0)
     out = {"keys": keys, "truth": dict(zip(keys, T)), "draws": draws, "network_seeds": seeds,
-           "iterations": iterations, "oe_iterations": oe_iterations,
+           "iterations": iterations, "oe_iterations": oe_iterations, "oe_method": oe_method,
+           "oe_iterations_run": [x["oe_iterations"] for x in rows],
            "summary": {m: _summary([x[m] for x in rows], T, crb) for m in METHODS},
            "oem_crb_pct": (100 * crb / np.abs(T)).tolist(),
            "oe_status": [x["oe_status"] for x in rows], "oem_status": [x["oem_status"] for x in rows],
@@ -128,11 +131,17 @@ def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterati
 
 def markdown_twin(r: dict) -> str:
     keys = r["keys"]
+    meth = r.get("oe_method", "scg")
     cmd = (f"python -m benchmarks.bench_neural_oem --draws {r['draws']} --seeds {r['network_seeds']} "
-           f"--iterations {r['iterations']} --oe-iterations {r['oe_iterations']}")
+           f"--iterations {r['iterations']} --oe-iterations {r['oe_iterations']}"
+           + ("" if meth == "scg" else f" --oe-method {meth}"))
+    what = ("SCG iterations of output error" if meth == "scg" else
+            f"at most that many {meth} iterations of output error (run: "
+            f"{', '.join(str(i) for x in r['oe_iterations_run'] for i in x)}; status "
+            f"{', '.join(str(st) for x in r['oe_status'] for st in x)}, 0 converged, 1 the limit)")
     lines = [f"ATTAS twin, noise as measured on the records, {r['draws']} noise draws (seeds 0-"
              f"{r['draws'] - 1}); {r['network_seeds']} network seed(s), {r['iterations']} SCG iterations on "
-             f"the coefficients, then {r['oe_iterations']} SCG iterations of output error. bias: mean "
+             f"the coefficients, then {r['oe_iterations']} {what}. bias: mean "
              "over the draws against the truth +- its standard error; scatter: std over the draws; "
              f"all % of the truth. Command: `{cmd}` ({r['seconds']:.0f} s, load average at the end "
              f"{r['load_average_at_end'][0]:.1f} on 2 cores).", "",
@@ -221,6 +230,8 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=3000, help="SCG iterations on the coefficients")
     ap.add_argument("--oe-iterations", type=int, default=None,
                     help="output-error SCG iterations (default 300 on the twin, 3000 with --speed)")
+    ap.add_argument("--oe-method", default="scg", choices=("scg", "bfgs", "gauss-newton"),
+                    help="output-error optimiser on the twin (default scg)")
     ap.add_argument("--speed", action="store_true", help="time a training on the paper's records")
     ap.add_argument("--attas", default=None, help="folder of the ATTAS records (--speed)")
     ap.add_argument("--no-checkpoint", action="store_true",
@@ -237,7 +248,8 @@ def main(argv=None) -> int:
             print("bench_neural_oem: --draws must be at least 2, --seeds, --iterations positive",
                   file=sys.stderr)
             return 2
-        res = run_twin(a.draws, a.seeds, a.iterations, a.oe_iterations or 300, log=err)
+        res = run_twin(a.draws, a.seeds, a.iterations, a.oe_iterations or 300, log=err,
+                       oe_method=a.oe_method)
         md = markdown_twin(res)
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if a.output:

@@ -140,9 +140,82 @@ def test_a_diverging_start_is_a_status_not_an_exception(twin, start):
     assert np.all(r.iterations == 0)
 
 
+@pytest.mark.slow
+def test_gauss_newton_step_is_the_least_squares_solution_of_the_linearised_problem(twin, untrained):
+    """The Gauss-Newton program's (J, F, G) and its damped step against NumPy: the outputs'
+    Jacobian S (jax.jacfwd of simulate_all, traced here on its own), the residuals whitened by
+    R^-1/2 (R the diagonal residual covariance), np.linalg.lstsq of the damped linearised problem
+    min |b - A delta|^2 + lambda |D delta|^2 (D = sqrt(diag F)). Undamped (lambda = 0) the
+    normal equations of this nearly singular F do not reproduce the least-squares fit (measured:
+    entries of S delta off by 10-20%), hence the small default damping lm_lambda."""
+    from jax.flatten_util import ravel_pytree
+
+    from aeroderiv_jax.neural_oem import _train
+
+    p, args, kw = _problem(twin, untrained)
+    cfg = N.NeuralOemConfig(method="gauss-newton")
+    lin, _, _, unravel = _train._gn_programs(kw["model"], kw["template"], kw["dt"], cfg, p, args)
+    flat = ravel_pytree(p)[0]
+    J, F, G = (np.asarray(a) for a in lin(flat, *args))
+    np.testing.assert_allclose(J, float(N.output_error_cost(p, args, **kw)), rtol=1e-12)
+    y = np.asarray(N.simulate_all(p, args, **kw))
+    S = np.asarray(jax.jit(jax.jacfwd(lambda f: N.simulate_all(unravel(f), args, **kw)))(flat))
+    v = np.asarray(args[-1]) - y
+    w = 1.0 / np.sqrt(np.mean(v * v, axis=0))
+    A = (S * w[None, :, None]).reshape(-1, flat.size)
+    b = (v * w).ravel()
+    np.testing.assert_allclose(F, A.T @ A, rtol=1e-9, atol=1e-9 * np.abs(F).max())
+    np.testing.assert_allclose(G, A.T @ b, rtol=1e-9, atol=1e-9 * np.abs(G).max())
+    D = np.sqrt(np.diag(F))
+    for lam in (cfg.lm_lambda, 1e-4):
+        aug = np.vstack([A, np.sqrt(lam) * np.diag(D)])
+        x = np.linalg.lstsq(aug, np.concatenate([b, np.zeros(flat.size)]), rcond=None)[0]
+        delta = _train.damped_step(F, G, lam)
+        np.testing.assert_allclose(A @ delta, A @ x, atol=1e-6 * np.linalg.norm(A @ x))
+    # more damping, a worse fit of the linearised problem (towards scaled steepest descent)
+    delta = _train.damped_step(F, G, cfg.lm_lambda)
+    d1, d2 = (_train.damped_step(F, G, lam) for lam in (1e-2, 1e2))
+    assert np.linalg.norm(b - A @ delta) <= np.linalg.norm(b - A @ d1) <= np.linalg.norm(b - A @ d2)
+
+
+@pytest.mark.slow
+def test_gauss_newton_from_the_coefficient_fit_lowers_the_output_error_cost(twin, start):
+    """method="gauss-newton" (R held per step, Levenberg-Marquardt damping): the cost falls at
+    every accepted step, the result's cost is J of its weights, and its reported gradient is the
+    reverse-mode gradient of J there. The small noise-free case does not converge (the network
+    keeps fitting the exact data: J falls without a floor), so no stationarity is asserted."""
+    from jax.flatten_util import ravel_pytree
+
+    data = lateral_6dof_data(twin)
+    r = N.train_output_error(start.model, data, ATTAS,
+                             N.NeuralOemConfig(method="gauss-newton", iterations=ITERS))
+    assert r.ok.all() and np.all(r.cost < r.start_cost), r.message
+    h = r.history[:, : ITERS + 1]
+    assert np.all(np.diff(h, axis=1) <= 0) and np.allclose(h[:, 0], r.start_cost)
+    v = np.concatenate(r.z)[None] - np.concatenate(r.y, axis=1)
+    J = 0.5 * np.sum(np.log(np.mean(v * v, axis=1)), axis=1)
+    np.testing.assert_allclose(J, r.cost, rtol=1e-10)
+    p, args, kw = _problem(twin, r.model)
+    p = dict(w=jax.tree_util.tree_map(lambda a: a[0], r.model.params),
+             dx0=(jnp.asarray(r.x0[0]) - args[2]) / args[3])
+    g = ravel_pytree(jax.grad(lambda q: N.output_error_cost(q, args, **kw))(p))[0]
+    np.testing.assert_allclose(r.gradient[0], g, rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(g))))
+
+
+@pytest.mark.slow
+def test_gauss_newton_diverging_start_is_a_status(twin, start):
+    huge = start.model.params[:-1] + (start.model.params[-1] * 1e300,)
+    r = N.train_output_error(start.model.replace(params=huge), lateral_6dof_data(twin), ATTAS,
+                             N.NeuralOemConfig(method="gauss-newton", iterations=ITERS))
+    assert np.all(r.status == int(Status.NONFINITE)) and not r.ok.any()
+    assert np.all(r.iterations == 0)
+
+
 def test_bad_input_is_one_clear_error(twin, untrained):
     with pytest.raises(AeroderivError, match="method"):
         N.NeuralOemConfig(method="adam")
+    with pytest.raises(AeroderivError, match="lm_steps"):
+        N.NeuralOemConfig(method="gauss-newton", lm_steps=0)
     with pytest.raises(AeroderivError, match="x0"):
         N.NeuralOemConfig(x0="zeros")
     wrong = untrained.replace(inputs=("alpha", "pstar", "rstar", "da", "dr"))

@@ -14,7 +14,9 @@ derivatives, with no structure assumed, but no measured signal is differentiated
   estimated from the residuals; the gradient by reverse mode through the integration;
 * :func:`train_output_error`, :class:`NeuralOemConfig`, :class:`NeuralOemResult`,
   :data:`NEURAL_OEM_METHODS`: SCG (hand-written) or optimistix BFGS through the training
-  package's one driver (chunks, progress, Ctrl-C, a status per seed; seeds vmapped);
+  package's one driver (chunks, progress, Ctrl-C, a status per seed; seeds vmapped), or
+  ``"gauss-newton"``: the OEM's relaxation with exact forward-mode sensitivities and
+  Levenberg-Marquardt damping, one seed after another (:mod:`._train`);
 * :func:`fit_output_error`, :class:`NeuralOemFit`: the whole job on a flight - the network
   fitted the paper's way on the coefficients (one :func:`~aeroderiv_jax.fitting.fit_flight`
   call), then trained by output error, then its derivatives;

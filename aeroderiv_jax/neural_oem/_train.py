@@ -13,6 +13,24 @@ over the seeds; one that fails stops alone.
 A simulation that is not finite (a start far from the data, a step into a region where the
 model leaves every bound) is a status, NONFINITE, with the last finite weights kept: the
 optimisers check the cost and gradient at every step.
+
+``method="gauss-newton"`` (:func:`_train_gauss_newton`) is the output-error method's own
+iteration, as :func:`aeroderiv_jax.oem.oem` runs it, on the network's weights and the initial
+states flattened into one vector p (``jax.flatten_util.ravel_pytree``): relaxation (R from the
+residuals at p, held for the step), the Gauss-Newton information F = sum_k S_k^T R^-1 S_k and
+G = sum_k S_k^T R^-1 v_k with S_k = dy_k/dp exact by ``jax.jacfwd`` through the RK4 recursion
+(some 150 tangents against 5 N outputs: forward mode is the cheaper one), a step accepted when
+det R at p + delta is finite and not larger, and ``oem``'s convergence test (|det R_new -
+det R_old| / det R_new < ``tol`` after an accepted step). It is a loop of its own, not ``oem``:
+``oem`` takes named scalar parameters and solves F delta = G undamped, and the network's
+weights have exactly or nearly singular directions in F (a one-neuron layer's scale against the
+next layer's weights), so the step is Levenberg-Marquardt damped instead of halved: (F_s +
+lambda I) x = G_s with F_s = F scaled to a unit diagonal (as ``oem``'s ``_solve``), lambda
+starting at ``lm_lambda`` (1e-8: Gauss-Newton), times 10 after every rejected trial (at most
+``lm_steps`` trials per iteration), over 10 after an accepted step. No trial that lowers the
+cost: STALLED (some trial finite) or NONFINITE (none). The loop runs one seed after another in
+Python between compiled programs (one linearisation, one cost), Ctrl-C between iterations
+(INTERRUPTED, the last accepted weights).
 """
 
 from __future__ import annotations
@@ -24,6 +42,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from .._compile import CompileCache, signature
 from .._errors import AeroderivError
@@ -39,8 +58,9 @@ from ._model import check_network, neural_lateral_6dof
 
 __all__ = ["NeuralOemConfig", "NeuralOemResult", "train_output_error", "NEURAL_OEM_METHODS"]
 
-#: The optimisers: the hand-written SCG and optimistix BFGS.
-NEURAL_OEM_METHODS = ("scg", "bfgs")
+#: The optimisers: the hand-written SCG, optimistix BFGS, and Gauss-Newton with relaxation and
+#: Levenberg-Marquardt damping (the output-error method's iteration, module docstring).
+NEURAL_OEM_METHODS = ("scg", "bfgs", "gauss-newton")
 _X0 = ("estimate", "data")
 
 
@@ -48,13 +68,15 @@ _X0 = ("estimate", "data")
 class NeuralOemConfig:
     """How the network is trained by output error.
 
-    method: "scg" or "bfgs"; iterations: the limit; x0: "estimate" (each segment's initial
+    method: "scg", "bfgs" or "gauss-newton" (module docstring); iterations: the limit; x0: "estimate" (each segment's initial
     state a parameter, started at its first measured sample) or "data" (held there);
     diagonal_R: R's diagonal only (as ``oem``); inputs: "linear" or "hold" over an RK4 step
     (:mod:`aeroderiv_jax.oem._simulate`); checkpoint: ``jax.checkpoint`` around the state
     equations (default; measured on the Ail+Rud records: 3.6 times less temporary memory and a
     gradient about 3 times faster on this CPU than storing every stage's intermediates); gtol: relative gradient tolerance (None: sqrt(eps); 0: run
     every iteration); chunk: iterations per compiled chunk (None: iterations/50, at least 10).
+    Gauss-Newton only: tol, ``oem``'s convergence test on the relative change of det R;
+    lm_lambda, the first damping; lm_steps, the trials (damping x 10 each) per iteration.
     """
 
     method: str = "scg"
@@ -65,6 +87,9 @@ class NeuralOemConfig:
     checkpoint: bool = True
     gtol: float | None = None
     chunk: int | None = None
+    tol: float = 1e-4
+    lm_lambda: float = 1e-8
+    lm_steps: int = 16
 
     def __post_init__(self):
         if self.method not in NEURAL_OEM_METHODS:
@@ -79,6 +104,10 @@ class NeuralOemConfig:
             raise AeroderivError(f"output error: inputs={self.inputs!r}: expected 'linear' or 'hold'")
         if self.chunk is not None and (not isinstance(self.chunk, (int, np.integer)) or self.chunk < 1):
             raise AeroderivError(f"output error: chunk={self.chunk!r}: expected an integer >= 1")
+        if not (float(self.tol) > 0 and float(self.lm_lambda) >= 0 and int(self.lm_steps) >= 1):
+            raise AeroderivError(f"output error: tol={self.tol!r}, lm_lambda={self.lm_lambda!r}, "
+                                 f"lm_steps={self.lm_steps!r}: expected tol > 0, lm_lambda >= 0, "
+                                 "lm_steps >= 1")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -95,7 +124,9 @@ class NeuralOemResult:
     R: (seeds, ny, ny) the residual covariance at the end; y: per segment (seeds, N_i, ny) the
     simulated outputs; z: per segment the measured ones; memory: bytes of the compiled chunk
     program (XLA's memory analysis: arguments, outputs, temporaries); seconds of compilation
-    and of the run.
+    and of the run. gradient: Gauss-Newton only, (seeds, parameters) dJ/dp at the end (p the
+    flattened weights and initial-state offsets of :mod:`._cost`; -G/N of the last
+    linearisation), else None.
     """
 
     model: Model
@@ -119,6 +150,7 @@ class NeuralOemResult:
     wall_seconds: float
     memory: dict
     interrupted: bool = False
+    gradient: np.ndarray | None = None
 
     @property
     def message(self) -> str:
@@ -230,6 +262,9 @@ def train_output_error(
     if not isinstance(config, NeuralOemConfig):
         raise AeroderivError(f"output error: config must be a NeuralOemConfig, got {type(config).__name__}")
     model, template, params, args, nb = _problem(start, data, aircraft, config, g)
+    if config.method == "gauss-newton":
+        return _train_gauss_newton(start, data, aircraft, config, g, params, args, template,
+                                   progress, callback, t_wall)
     key = ("neural_oem", config.method, config.iterations, config.inputs, config.diagonal_R,
            config.gtol, model.state, model.output, template.inputs, template.outputs,
            template.gain, template.layout, float(data.dt), signature((params, args)))
@@ -280,4 +315,161 @@ def train_output_error(
         aircraft=aircraft, config=config, compile_seconds=compile_seconds, run_seconds=run_seconds,
         wall_seconds=time.perf_counter() - t_wall, memory=_memory(advance_c),
         interrupted=bool(interrupted or (status == int(Status.INTERRUPTED)).any()),
+    )
+
+
+def _gn_programs(model, template: Model, dt: float, config: NeuralOemConfig, params1, args):
+    """Compiled (linearise, cost, simulate) of one seed's flattened parameters (module docstring)."""
+    _, unravel = ravel_pytree(params1)
+    kw = dict(model=model, template=template, dt=dt, inputs=config.inputs)
+
+    def outputs(flat, args):
+        y = simulate_all(unravel(flat), args, **kw)
+        return y, y
+
+    def linearise(flat, *args):
+        S, y = jax.jacfwd(outputs, has_aux=True)(flat, args)  # (N, ny, n_p)
+        v = args[-1] - y
+        R = residual_covariance(v, config.diagonal_R)
+        Rinv = jnp.linalg.inv(R)
+        F = jnp.einsum("kip,ij,kjq->pq", S, Rinv, S)
+        G = jnp.einsum("kip,ij,kj->p", S, Rinv, v)
+        return 0.5 * jnp.linalg.slogdet(R)[1], F, G
+
+    def cost(flat, *args):
+        return output_error_cost(unravel(flat), args, diagonal_R=config.diagonal_R, **kw)
+
+    def sim(flat, *args):
+        return simulate_all(unravel(flat), args, **kw)
+
+    flat0 = ravel_pytree(params1)[0]
+    lin_c = jax.jit(linearise).lower(flat0, *args).compile()
+    cost_c = jax.jit(cost).lower(flat0, *args).compile()
+    return lin_c, cost_c, jax.jit(sim), unravel
+
+
+def damped_step(F, G, lam: float) -> np.ndarray:
+    """The Levenberg-Marquardt step (F_s + lam I) x = G_s, delta = x / d, with d = sqrt(diag F)
+    and F_s = F / (d d^T) (lam = 0: Gauss-Newton, ``oem``'s ``_solve``; a singular F_s falls back
+    to least squares)."""
+    F, G = np.asarray(F, float), np.asarray(G, float)
+    d = np.sqrt(np.abs(np.diag(F)))
+    d = np.where(d > 0, d, 1.0)
+    A = F / np.outer(d, d) + lam * np.eye(F.shape[0])
+    try:
+        x = np.linalg.solve(A, G / d)
+    except np.linalg.LinAlgError:
+        x = np.linalg.lstsq(A, G / d, rcond=None)[0]
+    return x / d
+
+
+def _gn_seed(flat, lin, cost, config: NeuralOemConfig, args, seed: int, callback, bar):
+    """One seed's Gauss-Newton loop: (flat, status, k, J0, J, history, n_fun, n_grad, grad, N)."""
+    N = int(args[-1].shape[0])
+    hist = [np.nan] * (config.iterations + 1)
+    J, F, G = (np.asarray(a) for a in lin(flat, *args))
+    J, n_fun, n_grad, k = float(J), 1, 1, 0
+    J0, hist[0] = J, J
+    if not (np.isfinite(J) and np.all(np.isfinite(F)) and np.all(np.isfinite(G))):
+        return flat, Status.NONFINITE, 0, J0, J, hist, n_fun, n_grad, -G / N
+    lam = float(config.lm_lambda)
+    status = None
+    try:
+        while status is None:
+            if k >= config.iterations:
+                status = Status.MAX_STEPS
+                break
+            accepted, any_finite = False, False
+            for _ in range(int(config.lm_steps)):
+                delta = damped_step(F, G, lam)
+                if np.all(np.isfinite(delta)):
+                    trial = flat + jnp.asarray(delta, flat.dtype)
+                    Jt = float(cost(trial, *args))
+                    n_fun += 1
+                    if np.isfinite(Jt):
+                        any_finite = True
+                        if Jt <= J:
+                            accepted = True
+                            break
+                lam = max(10.0 * lam, 1e-12)
+            if not accepted:
+                status = Status.STALLED if any_finite else Status.NONFINITE
+                break
+            outs = tuple(np.asarray(a) for a in lin(trial, *args))
+            n_grad += 1
+            if not all(np.all(np.isfinite(a)) for a in outs):
+                status = Status.NONFINITE  # keep the last weights with a finite linearisation
+                break
+            k += 1
+            flat, lam = trial, lam / 10.0
+            J_old = J
+            J, F, G = float(outs[0]), outs[1], outs[2]
+            hist[k] = J
+            # oem's test: |det R_new - det R_old| / det R_new, det R = exp(2 J)
+            if abs(1.0 - math.exp(2.0 * (J_old - J))) < config.tol:
+                status = Status.CONVERGED
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(J=f"{J:.6g}", seed=seed)
+            if callback is not None:
+                callback(k, np.asarray([J]), np.asarray([int(Status.RUNNING if status is None else status)]))
+    except KeyboardInterrupt:
+        status = Status.INTERRUPTED
+    return flat, status, k, J0, J, hist, n_fun, n_grad, -G / N
+
+
+def _train_gauss_newton(start, data, aircraft, config, g, params, args, template, progress,
+                        callback, t_wall) -> NeuralOemResult:
+    # forward mode needs no jax.checkpoint: the tangents travel with the primal, nothing is stored
+    model = neural_lateral_6dof(aircraft, g=g, checkpoint=False)
+    n_seeds = params["w"][0].shape[0]
+    one = jax.tree_util.tree_map(lambda a: a[0], params)
+    key = ("neural_oem_gn", config.inputs, config.diagonal_R, model.state, model.output,
+           template.inputs, template.outputs, template.gain, template.layout, float(data.dt),
+           signature((one, args)))
+    (lin, cost, sim, unravel), compile_seconds = _CACHE.get(
+        key, lambda: _gn_programs(model, template, float(data.dt), config, one, args))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(desc="output error (gauss-newton)", unit="it")
+    t_run = time.perf_counter()
+    rows = []
+    try:
+        for i in range(n_seeds):
+            flat = ravel_pytree(jax.tree_util.tree_map(lambda a: a[i], params))[0]
+            rows.append(_gn_seed(flat, lin, cost, config, args, i, callback, bar))
+            if int(rows[-1][1]) == int(Status.INTERRUPTED):
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    run_seconds = time.perf_counter() - t_run
+    for i in range(len(rows), n_seeds):  # seeds not started after a Ctrl-C: the start, as is
+        flat = ravel_pytree(jax.tree_util.tree_map(lambda a: a[i], params))[0]
+        J = float(cost(flat, *args))
+        rows.append((flat, Status.INTERRUPTED, 0, J, J, [J] + [np.nan] * config.iterations, 1, 0,
+                     np.full(flat.shape, np.nan)))
+    flats = [r[0] for r in rows]
+    p = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *[unravel(f) for f in flats])
+    y = np.stack([np.asarray(sim(f, *args)) for f in flats])
+    zcat = np.asarray(args[-1])
+    R = np.stack([np.asarray(residual_covariance(jnp.asarray(zcat - yi), config.diagonal_R))
+                  for yi in y])
+    cuts = np.cumsum([a.shape[0] for a in data.z])[:-1]
+    x0 = np.asarray(jax.vmap(lambda q: initial_states(q, args[2], args[3]))(p))
+    status = np.asarray([int(r[1]) for r in rows], np.int32)
+    return NeuralOemResult(
+        model=start.replace(params=p["w"]), start=start.replace(params=params["w"]), x0=x0,
+        cost=np.asarray([r[4] for r in rows]), start_cost=np.asarray([r[3] for r in rows]),
+        history=np.asarray([r[5] for r in rows], float), status=status,
+        iterations=np.asarray([r[2] for r in rows], np.int32),
+        n_fun=np.asarray([r[6] for r in rows], np.int32),
+        n_grad=np.asarray([r[7] for r in rows], np.int32),
+        R=R, y=tuple(np.split(y, cuts, axis=1)), z=tuple(np.asarray(a) for a in data.z), data=data,
+        aircraft=aircraft, config=config, compile_seconds=compile_seconds, run_seconds=run_seconds,
+        wall_seconds=time.perf_counter() - t_wall, memory=_memory(lin),
+        interrupted=bool((status == int(Status.INTERRUPTED)).any()),
+        gradient=np.stack([np.asarray(r[8]) for r in rows]),
     )
