@@ -13,11 +13,18 @@ import time
 import pytest
 
 
+def _default_sigint():
+    """As a shell starts a command: SIGINT at its default disposition in the child, whatever the
+    test process (a pytest-xdist worker, a test that left SIGINT ignored) has; a child that
+    inherits SIG_IGN never sees the Ctrl-C these tests send."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_fit(flight, out, *extra):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen([sys.executable, "-m", "aeroderiv_jax", "fit", str(flight), "-o", str(out),
                              *map(str, extra)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+                            text=True, env=env, preexec_fn=_default_sigint)
 
 
 def _interrupt_when(proc, stream: str, mark: str, delay: float, timeout=600):
