@@ -16,8 +16,10 @@ import pytest
 def _default_sigint():
     """As a shell starts a command: SIGINT at its default disposition in the child, whatever the
     test process (a pytest-xdist worker, a test that left SIGINT ignored) has; a child that
-    inherits SIG_IGN never sees the Ctrl-C these tests send."""
+    inherits SIG_IGN (or a signal mask that blocks SIGINT: both survive exec) never sees the
+    Ctrl-C these tests send."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _start_fit(flight, out, *extra):
