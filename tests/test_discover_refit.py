@@ -1,4 +1,4 @@
-"""Issue 17, items 1 and 4: the output-error refit of the model with the named effects, and
+"""The output-error refit of the model with the named effects, and
 effects confirmed (or not) on another flight.
 
 The suite's small flight with the hidden Cl_beta_alpha (5% coloured coefficient noise); the

@@ -1,4 +1,4 @@
-"""Reports to trust (issue 17, item 5): one standard error per estimate, named with its
+"""Reports to trust: one standard error per estimate, named with its
 covariance; a named term closes a documented share of the gap; sentences whose numbers agree;
 channels that barely move are no candidates; joins between manoeuvres are never discrepancies;
 what the flight cannot tell apart comes first; everything is checked before any work, and a

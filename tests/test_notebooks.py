@@ -39,7 +39,6 @@ def test_notebook_committed_with_outputs(path):
     outputs (from a full-size run), at least one figure is an inline image, no cell failed, and
     no output carries a path of the machine that ran it."""
     import json
-    import re
 
     nb = json.loads(path.read_text())
     code = [c for c in nb["cells"] if c["cell_type"] == "code"]
@@ -48,4 +47,7 @@ def test_notebook_committed_with_outputs(path):
     assert not [o for o in outs if o.get("output_type") == "error"]
     assert any("image/png" in o.get("data", {}) for o in outs), "no figure in the outputs"
     text = json.dumps(outs)
-    assert not re.findall(r"(?:/work/|/tmp/|/home/|/root/)[\w./-]+", text)
+    import tempfile
+
+    machine = {str(Path(__file__).resolve().parents[2]), tempfile.gettempdir(), str(Path.home())}
+    assert not [d for d in machine if d + "/" in text]

@@ -183,7 +183,7 @@ class SeparationEffect:
         return s
 
     def entries(self) -> list[dict]:
-        """The report.json entries, one per coefficient acted on, in the issue's form."""
+        """The report.json entries, one per coefficient acted on (coefficient, kind, factors, knot, parameters, std_errors, name, sentence, statistic)."""
         out = []
         params = {k: float(self.parameters[k]) for k in ("alpha_star", "a1", "tau1", "tau2")}
         for c in self.coefficients:

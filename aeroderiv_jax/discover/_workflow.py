@@ -185,7 +185,7 @@ def separation_model(model: Model, effect) -> Model:
 
 def _separation_rows(effect, fit: Fit, data) -> list[dict]:
     """The report rows of a separation (:meth:`._separation.SeparationEffect.entries`, the
-    issue's form) with, as for every effect, the least-squares amplitude of the final model
+    separation form) with, as for every effect, the least-squares amplitude of the final model
     (its fixed-shape regressor, the shape held) and the gap it closes there."""
     from ._separation import SEPARATION_COVARIANCE
 
