@@ -13,24 +13,27 @@ import time
 import pytest
 
 
-def _default_sigint():
-    """As a shell starts a command: SIGINT at its default disposition in the child, whatever the
-    test process (a pytest-xdist worker, a test that left SIGINT ignored) has; a child that
-    inherits SIG_IGN (or a signal mask that blocks SIGINT: both survive exec) never sees the
-    Ctrl-C these tests send."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+#: The child starts as a shell starts a command: SIGINT at its default disposition and unblocked,
+#: whatever the test process has (a pytest-xdist worker, a test that left SIGINT ignored: both
+#: survive exec, and a child that inherits them never sees the Ctrl-C these tests send). Done in
+#: a small launcher that then execs the command, not in a ``preexec_fn``: that makes subprocess
+#: fork the test process, and JAX (multithreaded once initialised) warns at every fork, an error
+#: under this project's warning filter.
+_LAUNCH = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+           "signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT}); "
+           "os.execv(sys.executable, [sys.executable, '-m', 'aeroderiv_jax', *sys.argv[1:]])")
 
 
 def _start_fit(flight, out, *extra):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.Popen([sys.executable, "-m", "aeroderiv_jax", "fit", str(flight), "-o", str(out),
+    return subprocess.Popen([sys.executable, "-c", _LAUNCH, "fit", str(flight), "-o", str(out),
                              *map(str, extra)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, preexec_fn=_default_sigint)
+                            text=True, env=env)
 
 
 def _interrupt_when(proc, stream: str, mark: str, delay: float, timeout=600):
-    """Send SIGINT `delay` s after `mark` appears on the process's `stream`; return (rc, out, err)."""
+    """Send SIGINT `delay` s after `mark` appears on the process's `stream`; return (rc, stdout,
+    stderr, a line for failure messages: the child's signal mask and when the SIGINT went)."""
     text = {"stdout": [], "stderr": []}
     seen = threading.Event()
 
@@ -44,21 +47,23 @@ def _interrupt_when(proc, stream: str, mark: str, delay: float, timeout=600):
     ts = [threading.Thread(target=read, args=(n,), daemon=True) for n in text]
     for t in ts:
         t.start()
+    t0 = time.monotonic()
     assert seen.wait(timeout), "".join(text["stderr"])[-2000:]
+    t_mark = time.monotonic() - t0
     time.sleep(delay)
+    if proc.poll() is not None:
+        pytest.fail(f"the child ended (rc {proc.returncode}) before the SIGINT, {t_mark:.1f} s + "
+                    f"{delay} s after start: {''.join(text['stderr'])[-1000:]}")
+    with open(f"/proc/{proc.pid}/status") as f:  # for the failure message
+        mask = " ".join(ln.split()[0] + ln.split()[1] for ln in f if ln.startswith(("SigBlk", "SigIgn")))
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout)
     for t in ts:
         t.join(30)
     proc.stdout.close()
     proc.stderr.close()
-    return proc.returncode, "".join(text["stdout"]), "".join(text["stderr"])
-
-
-_IN_FULL_RUN = pytest.mark.xfail(
-    os.environ.get("PYTEST_XDIST_WORKER") is not None, strict=False,
-    reason="open: in the whole suite on two workers the child ran to the end without seeing the "
-           "SIGINT (rc 0), twice in two runs; alone and with this file on two workers it passes")
+    info = f"[the child: {mask}; SIGINT sent {t_mark:.1f} + {delay} s after start]"
+    return proc.returncode, "".join(text["stdout"]), "".join(text["stderr"]), info
 
 
 @pytest.fixture(scope="module")
@@ -71,25 +76,23 @@ def flight_csv(tmp_path_factory):
 
 
 @pytest.mark.slow
-@_IN_FULL_RUN
 def test_ctrl_c_during_compilation_leaves_no_folder(flight_csv, tmp_path):
     out = tmp_path / "fit"
     p = _start_fit(flight_csv, out, "--iterations", 3000, "--seeds", 2)
-    rc, _, err = _interrupt_when(p, "stdout", "training 2 seed(s)", 0.3)
-    assert rc == 130, err
+    rc, _, err, info = _interrupt_when(p, "stdout", "training 2 seed(s)", 0.3)
+    assert rc == 130, err + info
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert lines == ["aeroderiv fit: interrupted before any result was written"], err
-    assert not out.exists()
+    assert lines == ["aeroderiv fit: interrupted before any result was written"], err + info
+    assert not out.exists(), info
 
 
 @pytest.mark.slow
-@_IN_FULL_RUN
 def test_ctrl_c_during_training_writes_marked_results(flight_csv, tmp_path):
     out = tmp_path / "fit"
     p = _start_fit(flight_csv, out, "--iterations", 20000, "--seeds", 2)
     # the plain progress line (stderr is a pipe) opens when training starts
-    rc, stdout, err = _interrupt_when(p, "stderr", "20000 iterations ...", 4.0)
-    assert rc == 130, err
+    rc, stdout, err, info = _interrupt_when(p, "stderr", "20000 iterations ...", 4.0)
+    assert rc == 130, err + info
     assert "Traceback" not in err and "interrupted after" in err.strip().splitlines()[-1]
     assert "\r" not in err  # no bar redraws on a pipe
     for name in ("derivatives.json", "train.json"):
