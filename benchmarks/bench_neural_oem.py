@@ -16,7 +16,7 @@ twin (noise as measured on the records, ``ATTAS_NOISE``), on each draw
 
 Per derivative with |truth| >= 0.04: the truth, each method's mean over the draws, its bias in %
 of the truth with the standard error of that mean, its scatter (std over the draws, ddof 1, %),
-and the neural OE's scatter over the OEM's mean CRB (the issue's aims: mean within 0.3% of the
+and the neural OE's scatter over the OEM's mean CRB (the aims: mean within 0.3% of the
 truth, scatter <= 1.3 CRB).
 
 **Speed** (``--speed``): a training of ``--oe-iterations`` (3000) SCG iterations, ``--seeds``

@@ -50,6 +50,7 @@ def test_data_matched_chain(attas_path, tmp_path):
     assert not np.array_equal(f["dr"], load_paper_flight(attas_path)["dr"])  # the controls are smoothed
 
 
+@pytest.mark.slow
 def test_eem_prints_and_writes_json(paper_csv, tmp_path, capsys, attas_path):
     js = tmp_path / "eem.json"
     assert main(["eem", str(paper_csv), "--json", str(js)]) == 0

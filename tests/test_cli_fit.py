@@ -115,6 +115,7 @@ def test_derive_warns_outside_training_range(tmp_path, flight_csv):
     assert mask.sum() == 2 and mask[3, 0] and mask[7, 4]
 
 
+@pytest.mark.slow
 def test_a_real_process_keeps_the_contract(tmp_path, flight_csv):
     # (the fixture's `simulate` ran as a process and exited 0) bad input: exit 2, one line, no
     # traceback, no output folder, from the process itself
@@ -125,6 +126,7 @@ def test_a_real_process_keeps_the_contract(tmp_path, flight_csv):
     assert r.returncode == 2 and "Traceback" not in r.stderr and "--no-such-option" in r.stderr
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line(tmp_path, flight_csv):
     r = aeroderiv("fit", tmp_path / "missing.csv", "-o", tmp_path / "o")
     _one_line_error(r, "missing.csv")

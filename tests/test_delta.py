@@ -75,6 +75,7 @@ def rounding_tol(model, X, h):
     return 64 * EPS * nmax / h
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["central", "forward", "backward"])
 def test_delta_method_is_its_definition(model_and_data, scheme):
     model, X = model_and_data
@@ -85,6 +86,7 @@ def test_delta_method_is_its_definition(model_and_data, scheme):
     assert np.all(np.abs(got - want) <= rounding_tol(model, X, h)[None, None, :])
 
 
+@pytest.mark.slow
 def test_zero_and_modified_delta_are_their_definitions(model_and_data):
     model, X = model_and_data
     h = np.asarray(default_steps(model))
@@ -104,6 +106,7 @@ def test_zero_and_modified_delta_are_their_definitions(model_and_data):
         np.testing.assert_allclose(zero[k], np.stack([d[i, :, i] for i in range(5)], axis=1), rtol=0, atol=tol.max())
 
 
+@pytest.mark.slow
 def test_delta_error_is_the_taylor_remainder(model_and_data):
     """Central: delta - D = (h^2 / 6) d3N/dx_i^3 + O(h^4); forward: (h / 2) d2N/dx_i^2 + O(h^2).
 

@@ -59,6 +59,7 @@ def model_for(data, layout="per_output", seeds=None, key=0):
     return Model(params, fit_scaling(X), fit_scaling(Y), INPUTS, OUTPUTS, 1.0, layout)
 
 
+@pytest.mark.slow
 def test_avg_rstd_is_eq25():
     v = np.random.default_rng(0).normal(1.5, 0.3, (40, 3, 5))
     for axis in (0, (0, 1)):
@@ -86,6 +87,7 @@ def test_seed_stats_over_samples_seeds_both():
         seed_stats(v, "iterations")
 
 
+@pytest.mark.slow
 def test_constants_and_reconstruction(data):
     X, Y = data
     D = np.random.default_rng(2).normal(size=(50, 3, 5))
@@ -111,6 +113,7 @@ def test_constants_and_reconstruction(data):
         reconstruct(Dm[:, :4], cm, X)
 
 
+@pytest.mark.slow
 def test_results_table_keys_values_json(data):
     X, Y = data
     model = model_for(data)
@@ -190,6 +193,7 @@ def test_method_tables_equal_their_parts(data):
         method_tables(model, X, Y[:, :2])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout", ["joint", "per_output"])
 def test_derivative_rms_history_from_kept_iterates(data, layout):
     X, _ = data

@@ -197,6 +197,7 @@ def test_andrews_lag_follows_the_plug_in_rule():
     assert andrews_lag(e) == math.ceil(1.1447 * (alpha * 2000) ** (1 / 3))
 
 
+@pytest.mark.slow
 def test_prewhitened_test_is_honest_where_the_white_t_test_is_not():
     """Monte Carlo under H0: a smooth candidate unrelated to the coefficient, residuals
     low-passed with tau = 0.5 s at dt = 0.04 s. The white-noise t test rejects far more often

@@ -30,6 +30,7 @@ def saturation():
     return form_flight("break 5.7 deg -60%")
 
 
+@pytest.mark.slow
 def test_saturation_at_three_amplitudes_is_named_a_break_with_its_knot_interval(saturation):
     flight = add_noise(saturation, 0.05, 0.5, seed=1)
     da = flight["da"]
@@ -146,7 +147,7 @@ def test_ar_regression_bic_counts_the_same_samples_for_every_design():
     assert more["n_w"] == white["n_w"] and more["bic"] > white["bic"]
 
 
-def test_form_grid_is_what_the_issue_asks():
+def test_form_grid_spans_knots_slope_changes_and_powers():
     knots = sorted({v["knot"]["da"] / D for v in FORM_EFFECTS.values() if v["kind"] == "break"})
     changes = {round(v["value"] / -0.1928, 2) for v in FORM_EFFECTS.values() if v["kind"] == "break"}
     assert any(k < 4 for k in knots) and any(4 < k < 7 for k in knots) and any(7 < k < 10 for k in knots)

@@ -41,6 +41,7 @@ def _windows(flight):
     return w
 
 
+@pytest.mark.slow
 def test_oem_refit_recovers_the_hidden_term_and_lowers_the_state_gap(flights):
     f = add_noise(flights[0], 0.05, 0.5, seed=3)
     base = linear_baseline(OUTS, ("beta", "pstar", "rstar", "da", "dr"))
@@ -66,6 +67,7 @@ def test_oem_refit_recovers_the_hidden_term_and_lowers_the_state_gap(flights):
     json.dumps({k: v for k, v in r.items() if not k.startswith("_")})
 
 
+@pytest.mark.slow
 def test_a_refit_that_cannot_run_is_reported_not_raised(flights):
     """A flight whose airspeed is not finite somewhere: the refit says why, it does not raise."""
     f = add_noise(flights[0], 0.05, 0.5, seed=3)
@@ -88,6 +90,7 @@ def confirm_run(flights, tmp_path_factory):
     return tmp, first, again, clean
 
 
+@pytest.mark.slow
 def test_confirm_on_a_flight_with_the_effect_and_on_one_without(confirm_run):
     tmp, first, again, clean = confirm_run
     out = tmp / "out"

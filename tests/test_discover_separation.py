@@ -48,6 +48,7 @@ def np_kirchhoff(alpha, alphadot, p, amps):
                "Cm": amps["Cm"] * (1.0 - X), "CD": amps["CD"] * (1.0 - X)}
 
 
+@pytest.mark.slow
 def test_simulator_separation_against_numpy():
     """The flight's CL, Cm, CD minus the clean twin's at the same states equal the NumPy
     formulas at the simulator's alphadot; that alphadot is the rate of its alpha; the JSON
@@ -117,7 +118,7 @@ def test_hidden_stall_is_named(tau):
     for c in ("CL", "Cm"):
         assert eff.gap[c]["after"] <= 0.4 * eff.gap[c]["before"], (c, eff.gap[c])
         assert eff.cv[c]["separation"] < eff.cv[c]["baseline"]
-    # the entries in the issue's form, one per coefficient, the same parameters
+    # the entries of the report, one per coefficient, the same parameters
     rows = eff.entries()
     assert [r["coefficient"] for r in rows] == list(eff.coefficients)
     for r in rows:
@@ -210,7 +211,7 @@ def _discovered(on: float, tau: float, aircraft=None):
 def test_discover_names_hidden_stall(tau):
     """discover() on the hidden stall (5% noise, white and coloured): flow separation named with
     alpha* within 0.5 deg and tau2 within 25%, no other term in CL or Cm, the CL and Cm gaps
-    down by at least 60%; the entries in the issue's form in report.json, report.md."""
+    down by at least 60%; the entries (coefficient, alpha*, a1, tau2) in report.json, report.md."""
     from aeroderiv_jax.discover import report_markdown
 
     res = _discovered(1.0, tau)

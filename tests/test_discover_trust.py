@@ -71,6 +71,7 @@ _LINE = re.compile(r"\((?P<est>[-+0-9.e]+) \+- (?P<se>[0-9.e+-]+), t = (?P<t>[-+
                    r"(?P<cov>[^;]+); closes (?P<gap>[0-9.]+)% of the (?P<c>\w+) gap\)$")
 
 
+@pytest.mark.slow
 def test_one_standard_error_per_estimate_the_one_its_t_uses(cli_run):
     r, rep, md = cli_run
     assert [e["name"] for e in rep["effects"]] == [EFFECT]
@@ -171,6 +172,7 @@ def test_break_numbers_agree_with_each_other_and_with_the_estimate(slope, change
         assert pct == round(100 * (abs(b) - abs(a)) / abs(a))
 
 
+@pytest.mark.slow
 def test_the_sentence_states_the_reported_estimate(cli_run):
     _, rep, _ = cli_run
     e = rep["effects"][0]
@@ -180,6 +182,7 @@ def test_the_sentence_states_the_reported_estimate(cli_run):
 # --- channels that barely move are no candidates ------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_channel_at_its_noise_level_is_no_candidate(cli_run, clean_sim):
     r, rep, md = cli_run
     assert "qstar" not in rep["channels"]
@@ -296,6 +299,7 @@ def test_channels_that_vary_together_are_reported_with_what_would_separate_them(
     assert "fly elevator inputs" in r["separate_by"] and r["separate_by"] in r["sentence"]
 
 
+@pytest.mark.slow
 def test_the_cli_prints_it_and_report_md_starts_with_it(cli_run):
     r, rep, md = cli_run
     rows = rep["cannot_tell_apart"]
@@ -319,6 +323,7 @@ def test_the_cli_prints_it_and_report_md_starts_with_it(cli_run):
 # --- everything checked before any work; no theta ---------------------------------------
 
 
+@pytest.mark.slow
 def test_without_theta_the_simulation_is_skipped_with_one_line_first(cli_run):
     r, rep, md = cli_run
     out = r.stdout.splitlines()

@@ -58,6 +58,7 @@ def _problem(seed=0, n=41, p=3, ny=1):
     return x, v
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, max_lag", [("morelli", None), ("newey-west", 4), ("newey-west", 0)])
 def test_scalar_middle_matches_the_formula_loop(method, max_lag):
     x, v = _problem()
@@ -67,6 +68,7 @@ def test_scalar_middle_matches_the_formula_loop(method, max_lag):
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e3 * EPS * np.abs(ref).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, max_lag", [("morelli", None), ("newey-west", 3)])
 def test_matrix_middle_matches_the_loop_and_the_oem_transcription(method, max_lag):
     """Several outputs with cross-correlation and a weighting R^-1: the OEM's form."""
@@ -90,6 +92,7 @@ def test_matrix_middle_matches_the_loop_and_the_oem_transcription(method, max_la
         np.testing.assert_allclose(got, colored_middle_direct(v, S, Rinv), rtol=0, atol=tol)
 
 
+@pytest.mark.slow
 def test_segments_never_pair_across_a_boundary():
     x, v = _problem(n=30)
     got = np.asarray(colored_middle_segments(v, x[:, None, :], (12,), method="morelli"))
@@ -99,6 +102,7 @@ def test_segments_never_pair_across_a_boundary():
     np.testing.assert_allclose(got_np, ref, rtol=0, atol=1e3 * EPS * np.abs(ref).max())
 
 
+@pytest.mark.slow
 def test_newey_west_with_a_lag_past_the_record_is_the_bartlett_sum_of_every_lag():
     x, v = _problem(n=20)
     got = np.asarray(colored_middle(v, x, method="newey-west", max_lag=100))
@@ -130,6 +134,7 @@ def _flight(n=300, seed=3):
     return FlightData(t, {"x1": x1, "x2": x2, "CZ": z}, (0,), {}, name="synthetic")
 
 
+@pytest.mark.slow
 def test_eem_estimators_by_name_and_by_the_old_flag():
     f = _flight()
     a = eem(f, ("CZ",), ("x1", "x2"), colored="morelli", excitation_reference=None)
@@ -198,6 +203,7 @@ def _run(capsys, *argv):
     return rc, cap.out, cap.err
 
 
+@pytest.mark.slow
 def test_cli_colored_spellings(flight_csv, tmp_path, capsys):
     base = ["--outputs", "CZ", "--inputs", "x1,x2"]
     docs = {}

@@ -149,6 +149,7 @@ def test_excitation_reference_is_the_papers_records(attas_path):
     assert all(not v["flags"] for v in tab["EEM"].values())  # the paper's flight identifies all
 
 
+@pytest.mark.slow
 def test_elevator_flight_cannot_identify_the_lateral_derivatives(attas_path):
     from aeroderiv_jax.flight import coefficients_from_raw, read_attas
 
@@ -165,6 +166,7 @@ def test_elevator_flight_cannot_identify_the_lateral_derivatives(attas_path):
     assert all(not v["flags"] for v in eem_table(eem_longitudinal(f))["EEM"].values())
 
 
+@pytest.mark.slow
 def test_aileron_rudder_flight_cannot_identify_the_pitch_damping(attas_path):
     from aeroderiv_jax.flight import coefficients_from_raw, read_attas
 

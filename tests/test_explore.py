@@ -115,6 +115,7 @@ def test_paper_architecture_warns_and_is_rank_one():
     assert (s2[..., 1] > 1e-6 * s2[..., 0]).any()
 
 
+@pytest.mark.slow
 def test_term_bookkeeping_against_numpy_on_injected_derivatives():
     m, X = _model()
     assert term_key("Cn", ("beta", "dr")) == "Cn_beta_dr" and term_key("Cl", ("pstar", "pstar")) == "Cl_p_p"
@@ -168,6 +169,7 @@ def test_monomial_collinearity():
         assert monomial_collinearity(X, [idx])[0] == pytest.approx(1 - res.var() / m.var(), rel=1e-10)
 
 
+@pytest.mark.slow
 def test_derivative_envelope_against_numpy():
     m, X = _model()
     rng = np.random.default_rng(2)

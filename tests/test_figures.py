@@ -196,6 +196,7 @@ def _reproduce_figure(name):
     }[name]()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["figs 2-3", "figs 4-5", "figs 6-7", "figs 8-13", "table 1"])
 def test_reproduce_legends_cover_no_data(name):
     fig = _reproduce_figure(name)
@@ -368,6 +369,7 @@ def test_derivative_map_is_readable_at_its_size():
     assert "1/rad" in shown[0].get_ylabel()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 2, 4])
 def test_derivative_map_few_panels(n):
     panels, data = _map_panels(n)

@@ -36,6 +36,7 @@ def numpy_gd(A, b, x0, lr, momentum, n_iter):
     return np.array(xs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("momentum", [0.0, 0.6])
 def test_iterates_match_numpy(momentum):
     A, b = spd()
@@ -78,6 +79,7 @@ def test_converges_to_linear_solution():
     assert int(out.n_fun) == int(out.n_grad) == k + 1
 
 
+@pytest.mark.slow
 def test_momentum_converges_faster():
     A, b = spd(cond=100.0)
     lam = np.linalg.eigvalsh(A)

@@ -71,6 +71,7 @@ def _problem(twin, net, x0="estimate"):
     return p, args, kw
 
 
+@pytest.mark.slow
 def test_gradient_through_integration_equals_central_differences(twin, untrained):
     """Reverse mode through the RK4 recursion against central differences, float64, 1e-6
     relative: along random directions in all weights and initial states, and per weight of the
@@ -211,6 +212,7 @@ def test_gauss_newton_diverging_start_is_a_status(twin, start):
     assert np.all(r.iterations == 0)
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_clear_error(twin, untrained):
     with pytest.raises(AeroderivError, match="method"):
         N.NeuralOemConfig(method="adam")
@@ -223,6 +225,7 @@ def test_bad_input_is_one_clear_error(twin, untrained):
         N.train_output_error(wrong, lateral_6dof_data(twin), ATTAS)
 
 
+@pytest.mark.slow
 def test_the_hybrid_model_is_lateral_6dof_with_the_networks_coefficients(twin, untrained):
     """At any (x, u) the hybrid model's equations are lateral_6dof's with CY, Cl, Cn the
     network's prediction at (beta, p*, r*, da, dr): lateral_6dof with those as constants."""
@@ -288,6 +291,7 @@ def test_cli_fit_by_output_error(tmp_path, twin):
     assert load_model(out / "model.npz").model.params[0].shape[0] == 2
 
 
+@pytest.mark.slow
 def test_cli_names_the_missing_channels(tmp_path, twin):
     from _cli import run_cli
 

@@ -31,6 +31,7 @@ def _synthetic_stall_data(n=400, seed=0):
     return O.oem_data(np.zeros((n, 3)), u, 0.04, np.zeros(0), [0.04 * np.arange(n)])
 
 
+@pytest.mark.slow
 def test_kirchhoff_slopes_match_central_differences():
     """jax.grad of the model's output in alpha against a central difference of the model's own
     outputs (O.simulate_outputs), step h = 1e-6 rad: truncation O(h^2 f''') plus rounding
@@ -181,6 +182,7 @@ def test_pdm_follows_kirchhoff_on_a_noise_free_twin(qst01, tmp_path):
     assert doc["provenance"]["inputs"][0]["sha256"]
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_unstable_eem_on_az_is_exact_and_the_oem_table(unstab):
     """az = Z_w w + Z_q q + Z_de de holds exactly in the noise-free record: least squares of the

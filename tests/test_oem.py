@@ -30,6 +30,7 @@ def _compare(res, ref):
         assert abs(res.crb[name] / crb - 1.0) <= 0.05, (name, res.crb[name], crb)
 
 
+@pytest.mark.slow
 def test_tc01_lateral_matches_fvsysid(attas_path):
     res = O.oem(O.lateral(), O.tc01_data(attas_path / "fAttasAilRud1.asc"))
     assert res.status == Status.CONVERGED and res.iterations == 6
@@ -42,6 +43,7 @@ def test_tc01_lateral_matches_fvsysid(attas_path):
     assert all(b <= a * (1 + 1e-12) for a, b in zip(res.cost_history, res.cost_history[1:]))
 
 
+@pytest.mark.slow
 def test_tc04_hfb320_matches_fvsysid(attas_path):
     res = O.oem(O.hfb320_longitudinal(), O.tc04_data(attas_path / "hfb320_1_10.asc"),
                 colored=True)
@@ -74,6 +76,7 @@ def test_tc04_hfb320_matches_fvsysid(attas_path):
               colored="newey-west")
 
 
+@pytest.mark.slow
 def test_input_hold_is_not_fvsysids_convention(attas_path):
     """Holding u_k over the step fits TC04 differently: FVSysID interpolates the input."""
     res = O.oem(O.hfb320_longitudinal(), O.tc04_data(attas_path / "hfb320_1_10.asc"),
@@ -97,6 +100,7 @@ def test_bad_input_names_the_culprit():
         O.tc01_data("no_such_record.asc")
 
 
+@pytest.mark.slow
 def test_tc03_two_segments_from_mat_records(attas_path):
     """Two manoeuvres (aileron, rudder) in one fit, each from its first measured p, r."""
     d = O.tc03_data([attas_path / "fAttasAil1.mat", attas_path / "fAttasRud1.mat"])

@@ -35,6 +35,7 @@ def _static(qst01):
     return _CACHE["static"]
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_tc27_kirchhoff_matches_fvsysid(qst01):
     res = _static(qst01)
@@ -52,6 +53,7 @@ def test_tc27_kirchhoff_matches_fvsysid(qst01):
     assert res.eigenvalues == () and res.stable is None  # no states
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_algebraic_sensitivities_match_finite_differences(qst01):
     """The exact sensitivities of the state-free model against central differences (truncation
@@ -69,6 +71,7 @@ def test_algebraic_sensitivities_match_finite_differences(qst01):
         assert np.max(np.abs(S[:, :, j] - fd)) <= 1e-6 * np.max(np.abs(fd)) + rounding, n
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_lag_model_and_likelihood_ratio(qst01):
     """The lag of the separation point (a state, integrated) lowers det R; the LR statistic is

@@ -142,6 +142,7 @@ def test_divergent_start_returns_diverged_with_finite_estimates():
     assert r.estimates["M_alpha"] == 2000.0 and r.message
 
 
+@pytest.mark.slow
 def test_colored_double_sum_fft_equals_direct():
     rng = np.random.default_rng(0)
     v = rng.normal(size=(41, 3))

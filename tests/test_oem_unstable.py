@@ -52,6 +52,7 @@ def _within_crb(res, ref, k):
         assert res.crb[name] == pytest.approx(crb, rel=0.2), (name, res.crb[name], crb)
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 @pytest.mark.parametrize("method", ["plain", "stabilized", "eigen_shift"])
 def test_methods_match_fvsysid_within_2_crb(record, method):
@@ -63,6 +64,7 @@ def test_methods_match_fvsysid_within_2_crb(record, method):
     _within_crb(res, ref, 2.0)
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_regression_start_matches_fvsysid(record):
     """TC06 (no bounds quoted; the record is noise-free, so the fit is exact): FVSysID's six
@@ -75,6 +77,7 @@ def test_regression_start_matches_fvsysid(record):
     assert res.estimates["Z_w"] == pytest.approx(O.UNSTABLE_TRUTH["Z_w"], rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_decoupled_is_near_fvsysid_tc07(record):
     """Equation decoupling (measured w in the q equation): FVSysID's TC07 bounds within 20%,
@@ -91,6 +94,7 @@ def test_decoupled_is_near_fvsysid_tc07(record):
     assert full.crb["M_w"] > 4 * ref["M_w"][1]
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 @pytest.mark.xfail(strict=True, reason="TC07 not reproduced to 3 CRB: M_q -3.70914 against "
                    "FVSysID's -3.70855 (CRB 1.8e-4); its exact decoupled equations are not known")
@@ -98,6 +102,7 @@ def test_decoupled_matches_fvsysid_within_3_crb(record):
     _within_crb(_fit(record, "decoupled"), FVSYSID["decoupled"][1], 3.0)
 
 
+@pytest.mark.slow
 @pytest.mark.real_data
 def test_plain_output_error_is_not_a_success(record):
     """TC08 converges by det R's rule to a wrong, stable model: the result says so."""
@@ -138,6 +143,7 @@ def _simulated(n=120, dt=0.05):
     return {"t": t, "w": y[:, 1], "q": y[:, 2], "de": de, "az": y[:, 0]}, th, y
 
 
+@pytest.mark.slow
 def test_transformations_reproduce_a_simulation():
     """On the model's own noise-free simulation: stabilisation changes nothing (the measured
     state is the model's); decoupling (either variant) and the regression reproduce it up to

@@ -295,6 +295,7 @@ def test_linear_truth_pdm_and_delta_agree_to_four_decimals(linear_case):
         assert np.abs(np.asarray(delta_method(model, X, rel_step=rel)) - D).max() < 0.5e-4
 
 
+@pytest.mark.slow
 def test_linear_truth_constants_recovered(linear_case):
     """C0(k) = Y(k) - D(k).x(k) = c0 - grad(e)(x).x for the fit error e: the derivative of
     phi(t) = e(t x) at t = 1. Markov's inequality on the segment of that ray inside the box

@@ -77,6 +77,7 @@ def test_hand_gradient_matches_autodiff_and_finite_differences(sizes):
     np.testing.assert_allclose(g, fd, rtol=0, atol=10 * EPS ** (2 / 3) * max(1.0, E, np.abs(g).max()))
 
 
+@pytest.mark.slow
 def test_unflatten_is_ravel_pytree_layout():
     X, Y, w0, unravel = _problem(2)
     for mine, theirs in zip(unflatten(w0, SIZES), unravel(jnp.asarray(w0))):
@@ -125,6 +126,7 @@ def test_numpy_scg_iterates_match_ours(reference):
     _check_against_reference(peer, r)
 
 
+@pytest.mark.slow
 def test_torch_scg_iterates_match_ours(reference):
     pytest.importorskip("torch")
     from benchmarks.peers.torch_scg import torch_cost_grad, torch_scg

@@ -301,6 +301,7 @@ def test_predict_finite_batch_equals_loop_and_jacobian_finite(data, model):
         assert J.shape == (len(model.outputs), len(model.inputs)) and np.isfinite(J).all()
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,

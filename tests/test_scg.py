@@ -188,6 +188,7 @@ def test_iterates_match_numpy_transcription(problem, w0, step8):
         assert any(0 <= e["Delta"] < 0.75 for e in log), "no step with 0 <= Delta < 0.75"
 
 
+@pytest.mark.slow
 def test_middle_delta_steps_are_accepted():
     """Moller's reading: some Rosenbrock steps have 0 <= Delta < 0.75 and must succeed."""
     _, _, log = numpy_scg(rosenbrock, rosenbrock_grad, [-1.2, 1.0], 40)
@@ -265,6 +266,7 @@ def test_quadratic_default_lambda_reaches_solution_to_cost_precision(seed):
     assert np.linalg.norm(np.asarray(out.params) - x_star) <= bound
 
 
+@pytest.mark.slow
 def test_rosenbrock_reaches_minimum():
     fun = as_jax(rosenbrock, rosenbrock_grad)
     out = scg_run(fun, jnp.array([-1.2, 1.0]), ScgConfig(), max_iters=500)
@@ -310,6 +312,7 @@ def test_exact_hvp_agrees_with_finite_difference_on_quadratic():
     assert np.linalg.norm(np.asarray(out.params) - x_star) <= tol
 
 
+@pytest.mark.slow
 def test_zero_gradient_at_start_converges_at_iteration_zero():
     c = jnp.array([0.3, -1.0, 2.0])
     out = scg_run(lambda x: jnp.sum((x - c) ** 2), c, ScgConfig(), max_iters=20)
@@ -320,6 +323,7 @@ def test_zero_gradient_at_start_converges_at_iteration_zero():
     assert int(out.n_fun) == 1
 
 
+@pytest.mark.slow
 def test_nan_cost_at_start_is_nonfinite_not_converged():
     data = jnp.array([1.0, jnp.nan, 2.0])
     out = scg_run(lambda x: jnp.sum((x - data) ** 2), jnp.zeros(3), ScgConfig(), max_iters=20)
@@ -346,6 +350,7 @@ def test_nan_mid_run_keeps_last_finite_params():
     assert float(out.cost) == pytest.approx(float(fun(out.params)), rel=5 * EPS)
 
 
+@pytest.mark.slow
 def test_cost_floor_stops_with_stalled_before_overflow():
     # inconsistent least squares with no gradient tolerance: the cost reaches its rounding
     # floor, after which the printed rules grow lambda without bound
@@ -403,6 +408,7 @@ def test_failed_pass_counts_as_iteration_and_repeats_cost():
     assert int(out.iterations) == 25 and int(out.status) == Status.MAX_STEPS
 
 
+@pytest.mark.slow
 def test_restart_after_every_n_successful_steps():
     n_restart = 3
     fun = as_jax(rosenbrock, rosenbrock_grad)

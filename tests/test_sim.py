@@ -140,6 +140,7 @@ def test_free_fall_without_aero_or_thrust():
     np.testing.assert_array_equal(xs[:, [1, 3, 4, 5, 6, 7, 8, 10]], 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("substeps", [1, 4])
 def test_pure_roll_decays_with_the_analytic_time_constant(substeps):
     """Only Cl_p, no gravity, Ixz = 0: dp/dt = lambda p with lambda = rho V S l b Cl_p / (4 Ixx)."""
@@ -284,6 +285,7 @@ def clean_flight():
     return simulate_flight(noise=None)
 
 
+@pytest.mark.slow
 def test_paper_sequence_layout(clean_flight):
     fd = clean_flight
     assert fd.n_samples == 2128 and fd.segments == (0, 626, 1377)
@@ -307,6 +309,7 @@ def test_paper_sequence_layout(clean_flight):
     assert 2 < np.rad2deg(np.abs(fd["beta"][rud]).max()) < 6
 
 
+@pytest.mark.slow
 def test_eem_on_true_coefficients_recovers_the_truth(clean_flight):
     """Least squares (NumPy) on the noise-free TRUE coefficients returns the model exactly."""
     fd = clean_flight
@@ -501,6 +504,7 @@ def test_bank_to_bank_doublet_and_paper_sequence():
 
 
 # ---------------------------------------------------------------- noise
+@pytest.mark.slow
 def test_coloured_noise_statistics():
     n, dt, tau, std = 200_000, 0.04, 0.2, 0.3
     a = math.exp(-dt / tau)
@@ -558,6 +562,7 @@ def test_sensor_noise_biases_and_meta():
         NoiseSpec(std={"p": -0.1})
 
 
+@pytest.mark.slow
 def test_coefficient_noise(clean_flight):
     noisy = sim.add_coefficient_noise(clean_flight, 0.1, seed=2, tau=0.3)
     for c in ("CY", "Cl", "Cn"):
@@ -600,6 +605,7 @@ def test_raw_sensor_conventions_match_the_preprocessing(clean_flight):
         np.testing.assert_allclose(v, fd[c], rtol=0, atol=256 * EPS, err_msg=c)
 
 
+@pytest.mark.slow
 def test_coefficients_from_raw_on_the_simulated_flight():
     """The full preprocessing chain on simulated raw signals: the unsmoothed rates come through
     exactly, the biases recorded in meta are removed exactly."""

@@ -95,6 +95,7 @@ def rewrite(src, dst, *, header=None, arrays=None):
 # round trips
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32], ids=["float64", "float32"])
 @pytest.mark.parametrize(
     "layout,n_seeds", [("joint", None), ("per_output", None), ("joint", 4), ("per_output", 2)]

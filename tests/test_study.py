@@ -248,6 +248,7 @@ def test_interrupt_between_chunks_returns_the_last_chunk(data):
 # ----------------------------------------------------------------------------- statistics
 
 
+@pytest.mark.slow
 def test_seed_statistics_against_numpy(data):
     X, Y = data
     res = study(seed_keys(4, 3), data, CFG.replace(percentiles=(10.0, 50.0, 90.0)))
@@ -289,6 +290,7 @@ def test_seed_statistics_against_numpy(data):
     np.testing.assert_array_equal(again.seed_avg, st.seed_avg)
 
 
+@pytest.mark.slow
 def test_figures_and_json(data):
     import io
 
@@ -313,6 +315,7 @@ def test_float32_study(data):
     assert (res.cost < res.history[:, 0]).all()  # SCG steps only ever lower the cost
 
 
+@pytest.mark.slow
 def test_progress_bar(data, capsys):
     study(seed_keys(0, 3), data, CFG, progress=True, statistics=False)
     err = capsys.readouterr().err

@@ -266,6 +266,7 @@ def test_seeds_outputs_batch(data, output_runs):
         assert_tree_close(jax.tree_util.tree_map(lambda w: w[1, k], res.params), single.params)
 
 
+@pytest.mark.slow
 def test_chunked_run_equals_one_chunk(data, scg_single):
     X, Y = data
     p, one = scg_single  # default chunk >= 50 > N_ITERS: one chunk
@@ -301,6 +302,7 @@ def test_interrupt_between_chunks_keeps_last_chunk(data):
     assert_is_eq15(float(res.cost), res.params, X, Y[:, :1])
 
 
+@pytest.mark.slow
 def test_snapshots_follow_history(data):
     X, Y = data
     p = init_network(jax.random.PRNGKey(0), (5, 6, 1))
@@ -316,6 +318,7 @@ def test_snapshots_follow_history(data):
         assert_is_eq15(res.history[it], snap, X, Y[:, :1])
 
 
+@pytest.mark.slow
 def test_progress_bar(data, scg_single, capsys):
     X, Y = data
     p, ref = scg_single

@@ -49,6 +49,7 @@ def _check(got, what):
     assert not bad, what + ": " + "; ".join(bad)
 
 
+@pytest.mark.slow
 def test_library_reproduces_sidpac(record):
     fd = read_sidpac(record)
     regs = ("alpha", "qstar", "de")
