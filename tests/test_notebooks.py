@@ -1,6 +1,5 @@
 """Every notebook in notebooks/ is executed (at a small size) so none can go stale."""
 
-import os
 from pathlib import Path
 
 import pytest

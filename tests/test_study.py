@@ -16,7 +16,7 @@ import pytest
 
 from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.fitting import FitConfig, init_seed_params
-from aeroderiv_jax.nn import Model, fit_scaling, init_network, predict, scale
+from aeroderiv_jax.nn import fit_scaling, init_network, predict, scale
 from aeroderiv_jax.study import (
     StudyConfig,
     fig_seed_bands,
