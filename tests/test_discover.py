@@ -34,7 +34,7 @@ from aeroderiv_jax.discover._stats import (
 from aeroderiv_jax.discover._terms import design_matrix
 from aeroderiv_jax.sim._terms import evaluate_term
 from aeroderiv_jax.discover._report import term_derivative
-from aeroderiv_jax.discover._select import _knot_range, _profile_knot
+from aeroderiv_jax.discover._forms import _knot_range, _profile_knot
 
 EPS = np.finfo(float).eps
 

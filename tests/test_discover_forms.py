@@ -12,8 +12,9 @@ import pytest
 
 from aeroderiv_jax.discover import DiscoverConfig, FORM_EFFECTS, add_noise, form_flight, linear_baseline
 from aeroderiv_jax.discover._records import Proposal
-from aeroderiv_jax.discover._select import (FORM_DECISIVE, candidate_forms, compare_forms,
-                                            flown_levels, knot_interval, select_terms)
+from aeroderiv_jax.discover._forms import (FORM_DECISIVE, candidate_forms, compare_forms,
+                                           flown_levels, knot_interval)
+from aeroderiv_jax.discover._select import select_terms
 from aeroderiv_jax.discover._stats import ar_filter, ar_regression_bic
 from aeroderiv_jax.discover._terms import term_name, term_sentence
 from aeroderiv_jax.discover._workflow import _form_sentence

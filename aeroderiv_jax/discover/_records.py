@@ -104,7 +104,7 @@ class Found(NamedTuple):
     test: dict[str, Any]  # term_test's record: t, estimate, std_error, ar_order, lag
     t_white: float
     aliases: list[dict[str, Any]]
-    form: dict[str, Any] | None = None  # the form comparison (_select.compare_forms)
+    form: dict[str, Any] | None = None  # the form comparison (_forms.compare_forms)
     final: dict[str, Any] | None = None  # its test in the final model (_select.final_statistics)
 
 

@@ -40,6 +40,7 @@ from .._errors import AeroderivError
 __all__ = [
     "segment_bounds",
     "ols",
+    "MAX_CONDITION",
     "gram_condition",
     "autocovariance",
     "ar_fit",
@@ -86,6 +87,11 @@ def ols(A: np.ndarray, y: np.ndarray):
     theta = (Ginv @ (As.T @ y)) / d
     xtx_inv = Ginv / np.outer(d, d)
     return theta, y - A @ theta, xtx_inv
+
+
+#: designs whose column-scaled condition number exceeds this are treated as collinear
+#: (cond^2 * eps = 1e-6: six digits of the Gram matrix left)
+MAX_CONDITION = 1e5
 
 
 def gram_condition(A: np.ndarray) -> float:

@@ -219,7 +219,7 @@ def _derivative_phrase(coefficient: str, ch: str) -> str:
 
 
 def _knot_phrase(ch: str, k: float, interval: Mapping | None, angle: bool) -> str:
-    """``|da| = 5.70 deg``, or with an interval (:func:`._select.knot_interval`) where the
+    """``|da| = 5.70 deg``, or with an interval (:func:`._forms.knot_interval`) where the
     flown levels bracket the knot: ``a knot between |da| = 4.27 and 6.73 deg (...)``."""
     def v(x):
         return f"{math.degrees(x):.2f}" if angle else f"{x:.4g}"
@@ -264,7 +264,7 @@ def term_sentence(coefficient: str, t: Term, estimate: float, base: Mapping | No
 
     ``base`` maps the names of the model's other terms to their estimates (used to state a
     break as "from ... to ..."); ``knot_interval`` (a break's, from
-    :func:`._select.knot_interval`) states the knot as the interval the flight allows.
+    :func:`._forms.knot_interval`) states the knot as the interval the flight allows.
     """
     name = term_name(coefficient, t)
     base = dict(base or {})
