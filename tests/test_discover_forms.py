@@ -17,7 +17,7 @@ from aeroderiv_jax.discover._forms import (FORM_DECISIVE, candidate_forms, compa
 from aeroderiv_jax.discover._select import select_terms
 from aeroderiv_jax.discover._stats import ar_filter, ar_regression_bic
 from aeroderiv_jax.discover._terms import term_name, term_sentence
-from aeroderiv_jax.discover._workflow import _form_sentence
+from aeroderiv_jax.discover._rows import _form_sentence
 from aeroderiv_jax.sim._manoeuvres import step_sequence
 from aeroderiv_jax.sim._terms import term
 
