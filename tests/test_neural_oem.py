@@ -151,11 +151,11 @@ def test_gauss_newton_step_is_the_least_squares_solution_of_the_linearised_probl
     entries of S delta off by 10-20%), hence the small default damping lm_lambda."""
     from jax.flatten_util import ravel_pytree
 
-    from aeroderiv_jax.neural_oem import _train
+    from aeroderiv_jax.neural_oem import _gauss_newton
 
     p, args, kw = _problem(twin, untrained)
     cfg = N.NeuralOemConfig(method="gauss-newton")
-    lin, _, _, unravel = _train._gn_programs(kw["model"], kw["template"], kw["dt"], cfg, p, args)
+    lin, _, _, unravel = _gauss_newton._gn_programs(kw["model"], kw["template"], kw["dt"], cfg, p, args)
     flat = ravel_pytree(p)[0]
     J, F, G = (np.asarray(a) for a in lin(flat, *args))
     np.testing.assert_allclose(J, float(N.output_error_cost(p, args, **kw)), rtol=1e-12)
@@ -171,11 +171,11 @@ def test_gauss_newton_step_is_the_least_squares_solution_of_the_linearised_probl
     for lam in (cfg.lm_lambda, 1e-4):
         aug = np.vstack([A, np.sqrt(lam) * np.diag(D)])
         x = np.linalg.lstsq(aug, np.concatenate([b, np.zeros(flat.size)]), rcond=None)[0]
-        delta = _train.damped_step(F, G, lam)
+        delta = _gauss_newton.damped_step(F, G, lam)
         np.testing.assert_allclose(A @ delta, A @ x, atol=1e-6 * np.linalg.norm(A @ x))
     # more damping, a worse fit of the linearised problem (towards scaled steepest descent)
-    delta = _train.damped_step(F, G, cfg.lm_lambda)
-    d1, d2 = (_train.damped_step(F, G, lam) for lam in (1e-2, 1e2))
+    delta = _gauss_newton.damped_step(F, G, cfg.lm_lambda)
+    d1, d2 = (_gauss_newton.damped_step(F, G, lam) for lam in (1e-2, 1e2))
     assert np.linalg.norm(b - A @ delta) <= np.linalg.norm(b - A @ d1) <= np.linalg.norm(b - A @ d2)
 
 
