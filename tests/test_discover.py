@@ -18,7 +18,7 @@ from aeroderiv_jax.discover import (
     term_sentence,
 )
 from aeroderiv_jax.discover._baselines import polynomial_library, stepwise_regression, stlsq
-from aeroderiv_jax.discover._select import candidate_forms
+from aeroderiv_jax.discover._forms import candidate_forms
 from aeroderiv_jax.discover._stats import (
     andrews_lag,
     ar_filter,

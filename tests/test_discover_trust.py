@@ -20,7 +20,8 @@ from aeroderiv_jax.discover._checks import (CHANNEL_CORRELATION, MIN_CHANNEL_SNR
                                             MIN_GAP_REDUCTION, chain_margin, confounded_channels,
                                             screen_channels)
 from aeroderiv_jax.discover._records import Baseline, Proposal, Refit
-from aeroderiv_jax.discover._select import candidate_forms, final_statistics, select_terms
+from aeroderiv_jax.discover._forms import candidate_forms
+from aeroderiv_jax.discover._select import final_statistics, select_terms
 from aeroderiv_jax.discover._stats import diff_noise_std, excess_windows
 from aeroderiv_jax.discover._terms import break_change_phrase, linear_baseline
 from aeroderiv_jax.discover._workflow import fit_model, locate_disagreement

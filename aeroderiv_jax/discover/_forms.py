@@ -21,6 +21,9 @@ from ._stats import (MAX_CONDITION, ar_filter, ar_regression_bic, diff_noise_std
                      segment_bounds)
 from ._terms import term_name
 
+__all__ = ["FORM_DECISIVE", "FORM_CRITERION", "candidate_forms", "compare_forms", "flown_levels",
+           "knot_interval"]
+
 #: the share of the samples a knot needs on either side of it (and at least 10)
 KNOT_SUPPORT = 0.01
 

@@ -1,12 +1,8 @@
 """Naming the missing effect: candidate terms from the network's scores, forward selection.
 
-Each channel pair the network's PDM Hessians rank high becomes candidate terms
-(:func:`candidate_forms`: a product x_i x_j; for i = j the powers x_i^2, x_i^3 and a slope
-break whose knot is found by profile least squares, :func:`_profile_knot`); the form of a pair
-is chosen on equal footing by the BIC of a regression with AR(p) errors, the knot counted as a
-parameter (:func:`compare_forms`), with the runner-up and its margin reported, the knot's
-interval between the flown amplitudes (:func:`knot_interval`), and where power and break cannot
-be told apart, the amplitude that would separate them. Channels absent from the baseline
+Each channel pair the network's PDM Hessians rank high becomes candidate terms, and the form
+of the pair (a product, a power or a slope break) is chosen among them by :mod:`._forms`
+(:func:`._forms.candidate_forms`, :func:`._forms.compare_forms`). Channels absent from the baseline
 are proposed as linear terms by the first derivatives. Forward selection per coefficient
 (:func:`select_terms`): the candidate with the largest prewhitened-GLS/HAC t statistic
 (:func:`._stats.term_test`) is added when |t| passes the threshold, its least-squares and GLS
@@ -33,14 +29,13 @@ from jaxtyping import Float
 from .._errors import AeroderivError
 from ..sim._terms import Term, term
 from ._checks import MIN_GAP_REDUCTION
-from ._forms import FORM_DECISIVE, candidate_forms, compare_forms, flown_levels, knot_interval
+from ._forms import candidate_forms, compare_forms
 from ._records import DiscoverConfig, Found, Proposal
 from ._stats import MAX_CONDITION, gram_condition, hv_block_cv, ols, prewhitened_fit, term_test
 from ._terms import design_matrix, term_name
 
-__all__ = ["MAX_CONDITION", "ALIAS_CORRELATION", "FORM_DECISIVE", "check_rank", "candidate_forms",
-           "proposals", "compare_forms", "flown_levels", "knot_interval", "select_terms",
-           "gap_reduction", "covariance_name", "final_statistics"]
+__all__ = ["ALIAS_CORRELATION", "check_rank", "proposals", "select_terms", "gap_reduction",
+           "covariance_name", "final_statistics"]
 
 
 
