@@ -54,8 +54,11 @@ def _interrupt_when(proc, stream: str, mark: str, delay: float, timeout=600):
     if proc.poll() is not None:
         pytest.fail(f"the child ended (rc {proc.returncode}) before the SIGINT, {t_mark:.1f} s + "
                     f"{delay} s after start: {''.join(text['stderr'])[-1000:]}")
-    with open(f"/proc/{proc.pid}/status") as f:  # for the failure message
-        mask = " ".join(ln.split()[0] + ln.split()[1] for ln in f if ln.startswith(("SigBlk", "SigIgn")))
+    try:  # for the failure message only (the child may end in between)
+        with open(f"/proc/{proc.pid}/status") as f:
+            mask = " ".join(ln.split()[0] + ln.split()[1] for ln in f if ln.startswith(("SigBlk", "SigIgn")))
+    except OSError:
+        mask = "signal mask not readable"
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout)
     for t in ts:
