@@ -37,11 +37,13 @@ def _middle_loops(v, T, weight):
 def _scalar_loops(x, r, weight):
     """The EEM's middle matrix sum_i sum_j x_i r_ij x_j' with r_ij = w |i-j| (1/N) sum_k r_k r_k+|i-j|."""
     N, p = x.shape
+    # sum_k r_k r_k+|i-j| depends on |i-j| only: the same scalar loop, once per lag, not per (i, j)
+    lagsum = [sum(r[m] * r[m + k] for m in range(N - k)) for k in range(N)]
     M = np.zeros((p, p))
     for i in range(N):
         for j in range(N):
             k = abs(i - j)
-            rij = weight(k) * sum(r[m] * r[m + k] for m in range(N - k)) / N
+            rij = weight(k) * lagsum[k] / N
             M += rij * np.outer(x[i], x[j])
     return M
 

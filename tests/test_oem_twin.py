@@ -6,9 +6,9 @@ mean lies within what 3 draws allow of the truth where the bound's assumption ho
 noise on the outputs only: the model driven by the twin's true inputs). With the measured
 inputs their noise drives the model too, a disturbance the output-error bound does not know
 (the benchmark shows the scatter then exceeds the bound); the bound cannot give a tolerance
-there, so that case is checked for the machinery only. CY_p is the exception where the bound
-holds: the data's ay carries a bias (its lever-arm term uses differentiated rates), an expected
-failure written as such.
+there, so that case is checked for the machinery only. The OEM fits the accelerometer's signal
+where it sits (``lateral_6dof(ay="sensor")``); fitted at the CG, as the coefficient chain carries
+it with rates differentiated from the gyros, CY_p's mean was +1.0% off the truth.
 """
 
 import numpy as np
@@ -56,7 +56,6 @@ def test_oem_twin_machinery(small_run):
     assert set(r["others_scatter_pct"]) == {"EEM paper", "EEM matched"}
     assert all(len(v) == 13 and np.all(np.asarray(v) > 0) for v in r["others_scatter_pct"].values())
     # the noise-free flight: the OEM on the measured-states data within the benchmark's aim (0.3%)
-    # (what is left is the chain's differentiated lever-arm term in ay)
     assert np.max(np.abs(r["noise_free_oem_error_pct"])) < BIAS_AIM_PCT, r["noise_free_oem_error_pct"]
 
 
@@ -75,16 +74,8 @@ def _mean_off_truth(r):
 
 @pytest.mark.slow
 def test_oem_mean_within_what_three_draws_allow(small_run):
-    """Every derivative but CY_p (next test) within what 3 draws allow of the truth."""
-    bad = [x for x in _mean_off_truth(small_run) if x[0] != "CY_p"]
-    assert not bad, bad
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(reason="known bias, benchmarks/README.md: ay's lever-arm term uses angular "
-                   "accelerations differentiated from the noisy rates (CY_p +1.23 +- 0.20% over 12 draws, "
-                   "true inputs; -0.03% with the exact ones, 8 draws); needs the accelerometer in "
-                   "lateral_6dof's output equation", strict=False)
-def test_oem_cy_p_mean_within_what_three_draws_allow(small_run):
-    bad = [x for x in _mean_off_truth(small_run) if x[0] == "CY_p"]
+    """Every derivative within what 3 draws allow of the truth, CY_p included: ay is fitted at
+    the accelerometer with the model's own angular accelerations (at the CG, with the chain's
+    differentiated ones, CY_p was +1.23 +- 0.20% off over 12 draws)."""
+    bad = _mean_off_truth(small_run)
     assert not bad, bad

@@ -96,8 +96,25 @@ def test_reader_on_damaged_good_files(tmp_path, n, seed, damage):
         assert got is None
 
 
-_pdm = jax.jit(pdm)
-_chain = jax.jit(chain_rule_jacobian)
+def _model(params, xs, ys, gain):
+    n_in, n_out = xs.lo.shape[0], ys.lo.shape[0]
+    return Model(params, xs, ys, tuple(f"x{i}" for i in range(n_in)),
+                 tuple(f"y{j}" for j in range(n_out)), gain, "joint")
+
+
+# Model.gain is a static field, so jax.jit(pdm)(m, X) would compile again for every drawn gain;
+# these take the gain (and the step) as traced arguments and build the same Model inside (pdm,
+# the chain rule and predict have no Python branch on the gain): one compile per architecture.
+@jax.jit
+def _pdm_and_chain(params, xs, ys, gain, Xq):
+    m = _model(params, xs, ys, gain)
+    return pdm(m, Xq), chain_rule_jacobian(m, Xq)
+
+
+@jax.jit
+def _central_difference(params, xs, ys, gain, Xq, e, h):
+    m = _model(params, xs, ys, gain)
+    return jax.vmap(lambda x: (predict(m, x + e) - predict(m, x - e)) / (2 * h))(Xq)
 
 
 @SETTINGS
@@ -110,12 +127,12 @@ def test_pdm_finite_and_equal_to_chain_rule_and_differences(seed, sizes, gain):
     X = rng.normal(size=(40, n_in)) * rng.uniform(0.01, 100, n_in)
     Y = rng.normal(size=(40, n_out)) * rng.uniform(0.01, 100, n_out)
     params = init_network(jax.random.PRNGKey(seed % 1000), sizes, init="normal", scale=1.0)
-    m = Model(params, fit_scaling(X), fit_scaling(Y), tuple(f"x{i}" for i in range(n_in)),
-              tuple(f"y{j}" for j in range(n_out)), gain, "joint")
+    xs, ys = fit_scaling(X), fit_scaling(Y)
     Xq = jnp.asarray(X[:8])
-    D = np.asarray(_pdm(m, Xq))
+    D, C = _pdm_and_chain(params, xs, ys, gain, Xq)
+    D = np.asarray(D)
     assert np.isfinite(D).all()
-    C = np.asarray(_chain(m, Xq))
+    C = np.asarray(C)
     scale = np.max(np.abs(D)) + np.finfo(float).tiny
     np.testing.assert_allclose(C, D, rtol=0, atol=1e-12 * scale)
     # central differences of the physical map: truncation O(h^2 f''') plus rounding O(eps f / h)
@@ -123,7 +140,7 @@ def test_pdm_finite_and_equal_to_chain_rule_and_differences(seed, sizes, gain):
     for i in range(n_in):
         h = 1e-5 * span[i]
         e = jnp.zeros(n_in).at[i].set(h)
-        fd = np.asarray(jax.vmap(lambda x: (predict(m, x + e) - predict(m, x - e)) / (2 * h))(Xq))
+        fd = np.asarray(_central_difference(params, xs, ys, gain, Xq, e, h))
         ymag = np.max(np.abs(Y)) + np.ptp(Y)
         tol = 1e-6 * scale + 1e-9 * ymag / h
         assert np.max(np.abs(fd - D[:, :, i])) <= tol

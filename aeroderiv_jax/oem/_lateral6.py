@@ -17,7 +17,9 @@ coefficient preprocessing) are F = (m ax - T, qbar S CY, m az) and, about the CG
 
 Equations (body axes, inertia tensor with Ixz, Euler angles):
 
-    ay = qbar S CY / m
+    ay = qbar S CY / m                                   (at the CG)
+    ay_acc = ay + rdot x_acc - pdot z_acc + q (p x_acc + q y_acc + r z_acc)
+             - y_acc (p^2 + q^2 + r^2)                   (at the accelerometer, r_acc = (x, y, z)_acc)
     betadot = p sin(alpha) - r cos(alpha) + [cos(beta) (ay + g cos(theta) sin(phi))
               - sin(beta) (cos(alpha) (ax - g sin(theta)) + sin(alpha) (az + g cos(theta) cos(phi)))] / V
     Ixx pdot - Ixz rdot = L - (Izz - Iyy) q r + Ixz p q
@@ -25,7 +27,11 @@ Equations (body axes, inertia tensor with Ixz, Euler angles):
     phidot = p + (q sin(phi) + r cos(phi)) tan(theta)
 
 (the betadot equation is dbeta/dt of beta = asin(v/V) with the whole acceleration vector, so
-no derivative of the measured V is needed). Optional output biases by_beta, by_p, by_r, by_phi,
+no derivative of the measured V is needed). ay_acc is the y component of the specific force at
+the accelerometer, a_cg + omega_dot x r_acc + omega x (omega x r_acc), with the model's own
+angular accelerations pdot, rdot: fitted to the accelerometer's signal, no measured rate is
+differentiated (carrying the signal to the CG, as the coefficient chain does, needs pdot and rdot
+differentiated from the rate gyros; on the ATTAS twin that term biased CY_p by about +1%). Optional output biases by_beta, by_p, by_r, by_phi,
 by_ay (``biases=True``) absorb sensor offsets of real flight data.
 """
 
@@ -41,8 +47,8 @@ from ..aircraft import ATTAS, Aircraft
 from ..sim._eom import G0
 from ._model import OemData, OemModel, check_finite_channels, oem_data, selected_segments
 
-__all__ = ["lateral_6dof", "lateral_6dof_data", "lateral_equations", "rate_regressors",
-           "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
+__all__ = ["lateral_6dof", "lateral_6dof_data", "lateral_6dof_outputs", "lateral_equations",
+           "rate_regressors", "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
 
 _VARS = ("0", "beta", "p", "r", "da", "dr")
 _COEFS = ("CY", "Cl", "Cn")
@@ -51,6 +57,18 @@ LATERAL_6DOF_INPUTS = ("da", "dr", "V", "alpha", "theta", "q", "qbar", "ax", "az
                        "thrust_diff")
 LATERAL_6DOF_OUTPUTS = ("beta", "p", "r", "phi", "ay")
 _BIASES = tuple(f"by_{n}" for n in LATERAL_6DOF_OUTPUTS)
+_AY = {"cg": "ay", "sensor": "ay_acc"}
+
+
+def _ay_channel(ay: str, where: str) -> str:
+    if ay not in _AY:
+        raise AeroderivError(f"{where}: ay must be 'cg' or 'sensor', got {ay!r}")
+    return _AY[ay]
+
+
+def lateral_6dof_outputs(ay: str = "cg") -> tuple[str, ...]:
+    """The output names of :func:`lateral_6dof` with ``ay`` ("cg": ``ay``; "sensor": ``ay_acc``)."""
+    return LATERAL_6DOF_OUTPUTS[:4] + (_ay_channel(ay, "lateral_6dof"),)
 
 
 def _start_values() -> dict:
@@ -59,15 +77,18 @@ def _start_values() -> dict:
     return {f"{c}_{v}": float(ATTAS_DERIVATIVES[f"{c}_{v}"]) for c in _COEFS for v in _VARS}
 
 
-def lateral_equations(ac: Aircraft, g: float, coefs):
+def lateral_equations(ac: Aircraft, g: float, coefs, ay: str = "cg"):
     """The state and output equations of the module docstring with the aerodynamic model
     ``coefs(x, u, theta) -> (CY, Cl, Cn)`` (x: beta, p, r, phi; u: :data:`LATERAL_6DOF_INPUTS`).
 
     Returns ``(state, output)`` for an :class:`OemModel`. ``theta`` is whatever ``coefs`` reads
     (a dict of Table 2's derivatives here, a network's weights in
     :mod:`aeroderiv_jax.neural_oem`), plus the output biases ``by_*`` when it is a mapping that
-    holds them (absent: 0).
+    holds them (absent: 0). ``ay``: the fifth output at the CG ("cg") or at the aircraft's
+    accelerometer ("sensor", with the model's pdot and rdot).
     """
+    _ay_channel(ay, "lateral_equations")
+    xa, ya, za = (float(c) for c in ac.accelerometer)
     m, S, lref = ac.mass, ac.S, ac.lateral_ref_length
     Ixx, Iyy, Izz, Ixz = ac.Ixx, ac.Iyy, ac.Izz, ac.Ixz
     rx, ry, rz = (float(c) for c in ac.aero_ref_point)
@@ -92,12 +113,19 @@ def lateral_equations(ac: Aircraft, g: float, coefs):
         phidot = p + (q * sph + r * cph) * jnp.tan(theta)
         return jnp.stack([betadot, pdot, rdot, phidot])
 
+    ay_at_sensor = ay == "sensor"
+
     def bias(th, name):
         return th[name] if isinstance(th, dict) and name in th else 0.0
 
     def output(x, u, th):
         CY = coefs(x, u, th)[0]
         ay = u[6] * S * CY / m
+        if ay_at_sensor:
+            p, r, q = x[1], x[2], u[5]
+            pdot, rdot = state(x, u, th)[1:3]
+            ay = (ay + rdot * xa - pdot * za + q * (p * xa + q * ya + r * za)
+                  - ya * (p * p + q * q + r * r))
         return jnp.stack([x[0] + bias(th, "by_beta"), x[1] + bias(th, "by_p"),
                           x[2] + bias(th, "by_r"), x[3] + bias(th, "by_phi"),
                           ay + bias(th, "by_ay")])
@@ -112,7 +140,7 @@ def rate_regressors(x, u, span: float):
 
 
 @functools.lru_cache(maxsize=8)
-def _functions(ac: Aircraft, g: float):
+def _functions(ac: Aircraft, g: float, ay: str):
     b = ac.span
 
     def coefs(x, u, th):
@@ -120,23 +148,28 @@ def _functions(ac: Aircraft, g: float):
         reg = dict(beta=beta, p=ps, r=rs, da=da, dr=dr)
         return [th[f"{c}_0"] + sum(th[f"{c}_{v}"] * reg[v] for v in _VARS[1:]) for c in _COEFS]
 
-    return lateral_equations(ac, g, coefs)
+    return lateral_equations(ac, g, coefs, ay)
 
 
-def lateral_6dof(aircraft: Aircraft = ATTAS, *, biases: bool = False, g: float = G0) -> OemModel:
+def lateral_6dof(aircraft: Aircraft = ATTAS, *, biases: bool = False, g: float = G0,
+                 ay: str = "cg") -> OemModel:
     """The lateral-directional output-error model of ``aircraft`` (module docstring).
 
     Parameters CY_0 ... Cn_dr (Table 2's keys; start values the ATTAS twin's, Table 2's EEM
     column) and the output biases by_* (held at 0 unless ``biases``). x0: each segment's first
-    measured beta, p, r, phi (:func:`lateral_6dof_data`).
+    measured beta, p, r, phi (:func:`lateral_6dof_data`). ``ay``: the lateral specific force
+    fitted at the CG ("cg", output ``ay``: what ``aeroderiv data`` writes) or at the
+    accelerometer ("sensor", output ``ay_acc``: nothing differentiated; give
+    :func:`lateral_6dof_data` the same ``ay``).
     """
     if not isinstance(aircraft, Aircraft):
         raise AeroderivError(f"lateral_6dof: expected an Aircraft, got {type(aircraft).__name__}")
-    state, output = _functions(aircraft, float(g))
+    outputs = lateral_6dof_outputs(ay)
+    state, output = _functions(aircraft, float(g), ay)
     start = _start_values()
     start.update({n: 0.0 for n in _BIASES})
     return OemModel("lateral_6dof", states=LATERAL_6DOF_STATES, inputs=LATERAL_6DOF_INPUTS,
-                    outputs=LATERAL_6DOF_OUTPUTS, start=start, state=state, output=output,
+                    outputs=outputs, start=start, state=state, output=output,
                     fixed=frozenset() if biases else frozenset(_BIASES),
                     doc=lateral_6dof.__doc__)
 
@@ -144,21 +177,25 @@ def lateral_6dof(aircraft: Aircraft = ATTAS, *, biases: bool = False, g: float =
 _NEEDED = ("beta", "p", "r", "phi", "ay", "da", "dr", "V", "alpha", "theta", "q", "ax", "az")
 
 
-def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None) -> OemData:
+def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None,
+                      ay: str = "cg") -> OemData:
     """:func:`lateral_6dof`'s data from a :class:`~aeroderiv_jax.flight.FlightData` with CG
     channels (``aeroderiv data attas``'s CSV, or :func:`~aeroderiv_jax.sim.simulate_flight`):
-    outputs beta, p, r, phi, ay; inputs da, dr, V, alpha, theta, q, qbar (or rho V^2 / 2), ax,
+    outputs beta, p, r, phi and ay (``ay="cg"``) or the accelerometer's ay_acc, biases removed
+    (``ay="sensor"``); inputs da, dr, V, alpha, theta, q, qbar (or rho V^2 / 2), ax,
     az, thrust_l + thrust_r and thrust_l - thrust_r (or the channel ``thrust``, no difference;
     zeros without thrust channels). One segment per manoeuvre of the record (``segments``:
     their indices, default all); x0 = each segment's first measured beta, p, r, phi.
     """
     name = getattr(flight, "name", "flight")
-    missing = [c for c in _NEEDED if c not in flight]
+    ay_name = _ay_channel(ay, f"{name}: lateral_6dof_data")
+    needed = _NEEDED[:4] + (ay_name,) + _NEEDED[5:]
+    missing = [c for c in needed if c not in flight]
     if "qbar" not in flight and "rho" not in flight:
         missing.append("qbar (or rho)")
     if missing:
         raise AeroderivError(f"{name}: lateral_6dof needs channel(s) {', '.join(missing)}")
-    ch = {c: np.asarray(flight[c], float) for c in _NEEDED}
+    ch = {c: np.asarray(flight[c], float) for c in needed}
     ch["qbar"] = (np.asarray(flight["qbar"], float) if "qbar" in flight
                   else 0.5 * np.asarray(flight["rho"], float) * ch["V"] ** 2)
     n = flight.n_samples
@@ -174,7 +211,7 @@ def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None) -> O
     for i, s in selected_segments(flight, segments, name):
         if s.stop - s.start < 2:
             raise AeroderivError(f"{name}: segment {i} has fewer than two samples")
-        z = np.column_stack([ch[c][s] for c in LATERAL_6DOF_OUTPUTS])
+        z = np.column_stack([ch[c][s] for c in LATERAL_6DOF_OUTPUTS[:4] + (ay_name,)])
         zs.append(z)
         us.append(np.column_stack([ch[c][s] for c in LATERAL_6DOF_INPUTS]))
         x0s.append(z[0, :4].copy())

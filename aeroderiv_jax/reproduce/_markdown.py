@@ -22,8 +22,8 @@ def oem_sentence(rep: Reproduction) -> str:
     if not fit:
         return ""
     return (f"OEM: output error, `lateral_6dof` on the {' and '.join(fit['segments'])} manoeuvres "
-            f"({fit['samples']} samples) fitted to the measured states (beta, p, r, phi unsmoothed, ay at "
-            "the CG; nothing differentiated but the accelerometer's lever-arm term), initial states "
+            f"({fit['samples']} samples) fitted to the measured states (beta, p, r, phi unsmoothed, ay "
+            "where the accelerometer sits; nothing differentiated), initial states "
             "estimated; its RSTD is 100 CRB / |estimate| (the Cramer-Rao bound, white residuals), not an "
             f"RSTD over samples as the PDM's. Fit: {fit['verdict']}.")
 

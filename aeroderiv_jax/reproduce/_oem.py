@@ -8,9 +8,10 @@ here (:func:`measured_states_flight`):
 * outputs beta, p, r, phi, ay: beta carried from the noseboom to the CG with the measured
   (bias-corrected) rates, **not smoothed** (the coefficient chains smooth it, which colours its
   noise and would make the white-noise Cramer-Rao bound too small); p, r bias-corrected as
-  measured; phi as measured; ay at the CG as the coefficient chain computes it (the accelerometer's
-  lever arm, about 1 m, needs the angular accelerations: the one differentiated quantity, and
-  only in that correction);
+  measured; phi as measured; ay_acc, the accelerometer's lateral signal where it sits (bias
+  removed), fitted with the model's own angular accelerations in its lever-arm term
+  (``lateral_6dof(ay="sensor")``): carrying it to the CG, as the coefficient chains do, would need
+  pdot and rdot differentiated from the rate gyros (on the twin that biased CY_p by about +1%);
 * inputs da, dr, q, theta, thrust_l, thrust_r as measured, alpha and V at the CG (unsmoothed, as
   beta), qbar = rho V^2 / 2, ax, az at the CG from the chain (as ay).
 
@@ -48,7 +49,7 @@ def measured_states_flight(raw: FlightData, chain_flight: FlightData, aircraft) 
     if raw.n_samples != chain_flight.n_samples or tuple(raw.segments) != tuple(chain_flight.segments):
         raise AeroderivError(f"{raw.name}: the raw record and the processed flight differ in samples "
                              "or segments")
-    need = ("V_nb", "alpha_nb", "beta_nb", "p", "q", "r", "phi", "theta", "dr", "rho")
+    need = ("V_nb", "alpha_nb", "beta_nb", "ay_acc", "p", "q", "r", "phi", "theta", "dr", "rho")
     missing = [c for c in need if c not in raw]
     if missing:
         raise AeroderivError(f"{raw.name}: the OEM needs raw channel(s) {', '.join(missing)}")
@@ -60,6 +61,7 @@ def measured_states_flight(raw: FlightData, chain_flight: FlightData, aircraft) 
     else:
         V, alpha, beta = (np.asarray(raw[c], float) for c in ("V_nb", "alpha_nb", "beta_nb"))
     ch = {c: np.asarray(chain_flight[c], float) for c in ("ax", "ay", "az")}
+    ch["ay_acc"] = np.asarray(raw["ay_acc"], float) - biases.get("ay_acc", 0.0)
     ch.update(beta=beta, alpha=alpha, V=V, p=p, q=q, r=r, phi=np.asarray(raw["phi"], float),
               theta=np.asarray(raw["theta"], float), da=_aileron(raw),
               dr=np.asarray(raw["dr"], float), rho=np.asarray(raw["rho"], float),
@@ -109,14 +111,14 @@ def oem_table(result, keys=None) -> dict:
 
 
 def fit_lateral_6dof(oem_flight: FlightData, aircraft, *, colored: str | bool = "morelli"):
-    """The OEM fit of the column: ``lateral_6dof(aircraft)`` with estimated initial states on the
+    """The OEM fit of the column: ``lateral_6dof(aircraft, ay="sensor")`` with estimated initial states on the
     Ail and Rud segments of ``oem_flight`` (:func:`measured_states_flight`). Returns the
     :class:`~aeroderiv_jax.oem.OemResult` and the segment indices."""
     from .. import oem as O
 
     segs = oem_segments(oem_flight)
-    data = O.lateral_6dof_data(oem_flight, aircraft, segments=segs)
-    model = O.lateral_6dof(aircraft).replace(x0="estimate")
+    data = O.lateral_6dof_data(oem_flight, aircraft, segments=segs, ay="sensor")
+    model = O.lateral_6dof(aircraft, ay="sensor").replace(x0="estimate")
     return O.oem(model, data, colored=colored), segs
 
 
@@ -133,6 +135,7 @@ def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict, dict]:
         "segments": [f"{OEM_SEGMENT_NAMES[i]} (segment {s})" for i, s in enumerate(segs)],
         "samples": int(sum(a.shape[0] for a in res.residuals)),
         "x0": "estimated per segment", "output_biases": "held at 0",
+        "ay": "ay_acc at the accelerometer (the model's own pdot, rdot in the lever-arm term)",
         "status": res.status.name, "message": res.message, "verdict": res.verdict,
         "success": bool(res.success), "iterations": int(res.iterations), "det_R": float(res.det_R),
         "fit_quality": res.fit_quality, "fit_ratios": {k: float(v) for k, v in res.fit_ratios.items()},
