@@ -9,6 +9,10 @@ fits, on each draw:
   states, initial states estimated, white and coloured (Morelli) bounds - exactly Table 2's OEM
   column (:func:`aeroderiv_jax.reproduce.fit_lateral_6dof` on
   :func:`aeroderiv_jax.reproduce.measured_states_flight`);
+* **the bound with input noise**: the same fit's bounds with the inputs' measurement noise
+  carried into the estimates (``oem(..., input_noise=...)``, :mod:`aeroderiv_jax.oem._input_noise`),
+  the noise std of each input taken as the measured minus the noise-free values of the draw
+  (what a user takes from the sensors' specifications);
 * **OEM, true inputs** (a diagnosis, not a method): the same fit with the inputs the model is
   driven by (da, dr, q, theta, alpha, V, qbar, thrust, ax, az) replaced by their noise-free values,
   the outputs still measured: the case the output-error bound is derived for (noise on the
@@ -66,11 +70,27 @@ def true_inputs(oem_flight, raw):
     return oem_flight.with_channels(**new)
 
 
-def _oem(flight, keys):
-    r, _ = fit_lateral_6dof(flight, ATTAS)
-    return {"estimates": [r.estimates[k] for k in keys], "crb": [r.crb[k] for k in keys],
-            "crb_colored": [r.crb_colored[k] for k in keys], "status": r.status.name,
-            "success": bool(r.success), "iterations": int(r.iterations)}
+def _oem(flight, keys, input_noise=None):
+    r, _ = fit_lateral_6dof(flight, ATTAS, input_noise=input_noise)
+    out = {"estimates": [r.estimates[k] for k in keys], "crb": [r.crb[k] for k in keys],
+           "crb_colored": [r.crb_colored[k] for k in keys], "status": r.status.name,
+           "success": bool(r.success), "iterations": int(r.iterations)}
+    if input_noise is not None:
+        out["crb_input_noise"] = [r.crb_input_noise[k] for k in keys]
+    return out
+
+
+def input_noise_levels(oem_flight, true_flight) -> dict:
+    """{input channel: std} of ``lateral_6dof``'s inputs: the measured minus the noise-free
+    values over the column's two segments (the noise a user would take from the sensors'
+    specifications; here the twin's own)."""
+    from aeroderiv_jax.oem import lateral_6dof, lateral_6dof_data
+    from aeroderiv_jax.reproduce._oem import oem_segments
+
+    segs = oem_segments(oem_flight)
+    a, b = (lateral_6dof_data(f, ATTAS, segments=segs, ay="sensor") for f in (oem_flight, true_flight))
+    d = np.concatenate([x - y for x, y in zip(a.u, b.u)], axis=0)
+    return dict(zip(lateral_6dof(ATTAS).inputs, d.std(axis=0).tolist()))
 
 
 def summarise(estimates, crb, truth, crb_colored=None) -> dict:
@@ -108,8 +128,9 @@ def run(draws: int = 12, seeds: int = 1, iterations: int = 3000, pdm: bool = Tru
         raw = simulate_flight(ATTAS, seed=r)
         flights = {c: coefficients_from_raw(raw, ATTAS, chain=c) for c in CHAINS}
         of = measured_states_flight(raw, flights["paper"], ATTAS)
-        oem_m.append(_oem(of, keys))
-        oem_t.append(_oem(true_inputs(of, raw), keys))
+        tf = true_inputs(of, raw)
+        oem_m.append(_oem(of, keys, input_noise=input_noise_levels(of, tf)))
+        oem_t.append(_oem(tf, keys))
         for c in CHAINS:
             if pdm:
                 for m, v in _errors(flights[c], truth, keys, config).items():
@@ -131,6 +152,7 @@ def run(draws: int = 12, seeds: int = 1, iterations: int = 3000, pdm: bool = Tru
                                      stack(oem_t, "crb_colored")),
         "oem_status": [x["status"] for x in oem_m], "oem_success": [x["success"] for x in oem_m],
         "oem_true_inputs_status": [x["status"] for x in oem_t],
+        "oem_input_noise": summarise(stack(oem_m, "estimates"), stack(oem_m, "crb_input_noise"), T),
         "oem_draws": [x["estimates"] for x in oem_m], "oem_crb_draws": [x["crb"] for x in oem_m],
         "others_scatter_pct": {m: (np.asarray(v).std(0, ddof=1).tolist() if draws > 1 else None)
                                for m, v in others.items()},
@@ -140,13 +162,15 @@ def run(draws: int = 12, seeds: int = 1, iterations: int = 3000, pdm: bool = Tru
     out["aims"] = {
         "bias_within_0.3pct": [abs(b) <= BIAS_AIM_PCT for b in s["bias_pct"]],
         "scatter_within_30pct_of_crb": [abs(x - 1) <= SCATTER_AIM for x in s["scatter_over_crb"]],
+        "scatter_within_30pct_of_input_noise_bound": [
+            abs(x - 1) <= SCATTER_AIM for x in out["oem_input_noise"]["scatter_over_crb"]],
     }
     out["seconds"] = time.perf_counter() - t0
     return out
 
 
 def markdown(r: dict) -> str:
-    keys, s, st = r["keys"], r["oem"], r["oem_true_inputs"]
+    keys, s, st, si = r["keys"], r["oem"], r["oem_true_inputs"], r["oem_input_noise"]
     oth = [m for m in r["others_scatter_pct"] if r["others_scatter_pct"][m] is not None]
     pdm_note = (f"PDM pools {r['network_seeds']} network seed(s), {r['iterations']} SCG iterations"
                 if r["network_seeds"] else "PDM not run (--no-pdm)")
@@ -158,14 +182,17 @@ def markdown(r: dict) -> str:
         f"OEM: `lateral_6dof` on the Ail and Rud manoeuvres, measured states, initial states estimated "
         f"({n_ok}/{r['draws']} converged, {sum(r['oem_success'])}/{r['draws']} a success). bias: mean over "
         "the draws against the truth, +- the standard error of that mean; scatter: standard deviation "
-        "over the draws; CRB: mean over the draws of the white-residual bound (coloured: Morelli's); "
+        "over the draws; CRB: mean over the draws of the white-residual bound (coloured: Morelli's; "
+        "with input noise: the bound with the inputs' noise carried into the estimates, "
+        "`oem(..., input_noise=...)`, the noise std of each input measured on the draw); "
         "all in % of the truth. EEM and PDM: the whole flight through each coefficient chain; "
         f"{pdm_note}. Command: `{cmd}` ({r['seconds']:.0f} s).",
         "",
         "| derivative | truth | OEM mean | bias % | noise-free % | scatter % | CRB % | scatter / CRB "
-        "| CRB coloured % | scatter / CRB coloured | true inputs: scatter / CRB | "
+        "| CRB coloured % | scatter / CRB coloured | bound with input noise % | scatter / bound with input noise "
+        "| true inputs: scatter / CRB | "
         + " | ".join(f"{m} scatter %" for m in oth) + " |",
-        "|---|" + "---:|" * (10 + len(oth)),
+        "|---|" + "---:|" * (12 + len(oth)),
     ]
     for i, k in enumerate(keys):
         cells = [k, f"{r['truth'][k]:.4f}", f"{s['mean'][i]:.4f}",
@@ -173,13 +200,16 @@ def markdown(r: dict) -> str:
                  f"{r['noise_free_oem_error_pct'][i]:+.3f}", f"{s['scatter_pct'][i]:.3f}",
                  f"{s['crb_pct'][i]:.3f}", f"{s['scatter_over_crb'][i]:.2f}",
                  f"{s['crb_colored_pct'][i]:.3f}", f"{s['scatter_over_crb_colored'][i]:.2f}",
+                 f"{si['crb_pct'][i]:.3f}", f"{si['scatter_over_crb'][i]:.2f}",
                  f"{st['scatter_over_crb'][i]:.2f}"]
         cells += [f"{r['others_scatter_pct'][m][i]:.2f}" for m in oth]
         lines.append("| " + " | ".join(cells) + " |")
     a = r["aims"]
     lines += ["", f"Aims: OEM mean within {BIAS_AIM_PCT}% of the truth: {sum(a['bias_within_0.3pct'])}/"
               f"{len(keys)}; scatter within {100 * SCATTER_AIM:.0f}% of the mean (white) CRB: "
-              f"{sum(a['scatter_within_30pct_of_crb'])}/{len(keys)}."]
+              f"{sum(a['scatter_within_30pct_of_crb'])}/{len(keys)}; scatter within "
+              f"{100 * SCATTER_AIM:.0f}% of the mean bound with input noise: "
+              f"{sum(a['scatter_within_30pct_of_input_noise_bound'])}/{len(keys)}."]
     return "\n".join(lines)
 
 

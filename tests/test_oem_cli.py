@@ -136,3 +136,27 @@ def test_stall_kirchhoff_record_and_csv(attas_path, tmp_path):
     assert doc2["status"] == "converged" and doc2["success"]
     for name, (value, crb) in TC27.items():
         assert abs(doc2["estimates"][name] - value) <= 2 * crb, name
+
+
+@pytest.mark.slow
+def test_input_noise_bounds_in_table_json_and_markdown(attas_path, tmp_path):
+    """--input-noise: the same estimates and bounds as without it, plus the bounds with the
+    inputs' noise (each at least the Cramer-Rao bound) in the printed table, the JSON and oem.md;
+    a bad channel or value is one line naming the option."""
+    rec = attas_path / "fAttasAilRud1.asc"
+    p = _run(rec, "--model", "lateral", "--input-noise", "da=1e-3,beta=1e-4", "--json",
+             tmp_path / "n.json", "-o", tmp_path / "rep", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "n.json").read_text())
+    assert doc["input_noise"] == {"da": 1e-3, "beta": 1e-4}
+    for name, (value, crb) in TC01.items():
+        assert f"{doc['estimates'][name]:.6g}" == f"{value:.6g}", name
+        assert f"{doc['std_errors'][name]:.3g}" == f"{crb:.3g}", name
+        assert doc["std_errors_input_noise"][name] >= doc["std_errors"][name], name
+    assert doc["std_errors_input_noise"]["L_da"] > 1.05 * doc["std_errors"]["L_da"]
+    assert "w. input n." in p.stdout
+    assert "bound with input noise" in (tmp_path / "rep" / "oem.md").read_text()
+    err = _one_line(_run(rec, "--model", "lateral", "--input-noise", "dz=1e-3", cwd=tmp_path))
+    assert "--input-noise" in err and "dz" in err
+    err = _one_line(_run(rec, "--model", "lateral", "--input-noise", "da=-1", cwd=tmp_path))
+    assert "--input-noise" in err and "da" in err

@@ -53,6 +53,10 @@ def test_oem_twin_machinery(small_run):
             assert v.shape == (13,) and np.all(np.isfinite(v)), (part, f)
         assert np.all(np.asarray(r[part]["scatter_pct"]) > 0)
         assert np.all(np.asarray(r[part]["crb_pct"]) > 0)
+    si, so = r["oem_input_noise"], r["oem"]
+    assert np.all(np.isfinite(si["crb_pct"])) and len(si["crb_pct"]) == 13
+    assert np.all(np.asarray(si["crb_pct"]) > np.asarray(so["crb_pct"]))  # the inputs' noise adds
+    assert si["scatter_pct"] == so["scatter_pct"]  # the same estimates
     assert set(r["others_scatter_pct"]) == {"EEM paper", "EEM matched"}
     assert all(len(v) == 13 and np.all(np.asarray(v) > 0) for v in r["others_scatter_pct"].values())
     # the noise-free flight: the OEM on the measured-states data within the benchmark's aim (0.3%)

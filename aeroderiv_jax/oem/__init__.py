@@ -4,7 +4,9 @@ state-space model from measured outputs, with exact (forward-mode) output sensit
 A model is a pair of pure functions ``state(x, u, theta)`` and ``output(x, u, theta)``
 (:class:`OemModel`); :func:`oem` fits it to one or more segments of data (:class:`OemData`) by
 Gauss-Newton with relaxation on the cost det R and returns an :class:`OemResult` (estimates,
-Cramer-Rao bounds, RSTD, correlations, residuals, R, status). Ready models and the data of
+Cramer-Rao bounds, RSTD, correlations, residuals, R, status; optionally the bounds for
+coloured residuals and, given the inputs' noise levels, the bounds with that noise carried into
+the estimates, :mod:`._input_noise`). Ready models and the data of
 FVSysID's test cases: :func:`lateral` / :func:`tc01_data`, :func:`lateral_pr` /
 :func:`tc03_data`, :func:`short_period` / :func:`tc11_data`, :func:`hfb320_longitudinal` /
 :func:`tc04_data`; the lateral-directional equations with Table 2's nondimensional

@@ -33,6 +33,7 @@ from .._compile import CompileCache
 from .._errors import AeroderivError
 from ..train import Status, status_message
 from . import _crb, _quality
+from ._input_noise import input_noise_middle, input_noise_sigma
 from ._model import OemData, OemModel, check_data
 from ._simulate import Layout, outputs_and_sensitivities, simulate
 
@@ -54,6 +55,8 @@ class OemResult:
     R, det_R: the noise covariance at the estimates. cost_history: det R at the start and after
     each iteration. status: a :class:`~aeroderiv_jax.train.Status`. compile_seconds: compiling
     the two programs (0 on a cache hit); seconds_per_iteration: the mean wall time of one.
+    crb_input_noise: the bounds with the inputs' measurement noise ``input_noise`` ({channel:
+    std}, as given) carried into the estimates (:mod:`._input_noise`); None unless asked.
     """
 
     model: str
@@ -81,6 +84,8 @@ class OemResult:
     stable: bool | None = None
     colored_method: str | None = None
     max_lag: int | None = None
+    crb_input_noise: dict | None = None
+    input_noise: dict | None = None
 
     @property
     def success(self) -> bool:
@@ -211,6 +216,7 @@ def oem(
     inputs: str = "linear",
     colored: bool | str = False,
     max_lag: int | None = None,
+    input_noise: dict | None = None,
 ) -> OemResult:
     """Fit ``model`` to ``data`` by the output-error method (see the module docstring).
 
@@ -219,6 +225,10 @@ def oem(
     Klein's correction; "newey-west": Bartlett window to ``max_lag`` samples; True: "morelli",
     or "newey-west" with ``max_lag``), the one the EEM uses (:mod:`aeroderiv_jax._colored`). inputs: the input
     over an integration step, "hold" (u_k) or "linear" (u_k to u_{k+1}; :mod:`._simulate`).
+    input_noise: ``{input channel: noise std}`` (white, in the channel's units; channels not
+    named: exact) to also compute the bounds with that noise carried through the simulation into
+    the estimates (``crb_input_noise``, :mod:`._input_noise`); the white-residual Cramer-Rao bound
+    assumes exact inputs.
     """
     if inputs not in ("hold", "linear"):
         raise AeroderivError(f"oem: inputs={inputs!r}: expected 'hold' or 'linear'")
@@ -227,6 +237,7 @@ def oem(
         raise AeroderivError(f"oem: max_iter={max_iter}, tol={tol}, max_halvings={max_halvings}: "
                              "expected max_iter >= 0, tol > 0, max_halvings >= 0")
     model, layout, p, rest = _prepare(model, data, start)
+    sigma_u = None if input_noise is None else input_noise_sigma(model, input_noise)
     (cost_fn, step_fn), compile_s = _compiled(layout, data, diagonal_R, inputs, (p,) + rest)
 
     t0 = time.perf_counter()
@@ -268,8 +279,19 @@ def oem(
         if rel < tol:
             status = Status.CONVERGED
     seconds = time.perf_counter() - t0
-    return _result(model, layout, data, np.asarray(p), y, S, R, F, it, history, status,
-                   colored, compile_s, seconds / max(it, 1), tol)
+    in_mid = None
+    if sigma_u is not None and np.all(np.isfinite(F)) and np.all(np.isfinite(S)):
+        in_mid = input_noise_middle(layout, data, p, *rest[:3], S, R, sigma_u, inputs)
+    res = _result(model, layout, data, np.asarray(p), y, S, R, F, it, history, status,
+                  colored, compile_s, seconds / max(it, 1), tol)
+    if sigma_u is None:
+        return res
+    crb_in = None
+    cov = _crb._inverse(F) if np.all(np.isfinite(F)) else None
+    if in_mid is not None and cov is not None and np.all(np.isfinite(cov)):
+        crb_in = dict(zip(layout.names, _crb.bounds(cov + cov @ in_mid @ cov).tolist()))
+    used = {c: float(v) for c, v in zip(model.inputs, sigma_u) if v > 0}
+    return dataclasses.replace(res, crb_input_noise=crb_in, input_noise=used)
 
 
 def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, compile_s, spi, tol):

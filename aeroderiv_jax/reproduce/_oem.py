@@ -110,16 +110,18 @@ def oem_table(result, keys=None) -> dict:
     return out
 
 
-def fit_lateral_6dof(oem_flight: FlightData, aircraft, *, colored: str | bool = "morelli"):
-    """The OEM fit of the column: ``lateral_6dof(aircraft, ay="sensor")`` with estimated initial states on the
-    Ail and Rud segments of ``oem_flight`` (:func:`measured_states_flight`). Returns the
+def fit_lateral_6dof(oem_flight: FlightData, aircraft, *, colored: str | bool = "morelli",
+                     input_noise: dict | None = None):
+    """The OEM fit of the column: ``lateral_6dof(aircraft, ay="sensor")`` with estimated initial
+    states on the Ail and Rud segments of ``oem_flight`` (:func:`measured_states_flight`);
+    ``input_noise`` as :func:`~aeroderiv_jax.oem.oem`'s. Returns the
     :class:`~aeroderiv_jax.oem.OemResult` and the segment indices."""
     from .. import oem as O
 
     segs = oem_segments(oem_flight)
     data = O.lateral_6dof_data(oem_flight, aircraft, segments=segs, ay="sensor")
     model = O.lateral_6dof(aircraft, ay="sensor").replace(x0="estimate")
-    return O.oem(model, data, colored=colored), segs
+    return O.oem(model, data, colored=colored, input_noise=input_noise), segs
 
 
 def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict, dict]:

@@ -1,7 +1,8 @@
 """``aeroderiv oem``: the output-error method on record files or a project CSV.
 
     aeroderiv oem FLIGHT [MORE ...] --model NAME [--x0 first|zero|estimate] [--colored]
-                  [--fix NAME=VALUE,...] [--start NAME=VALUE,...] [--json OUT] [-o DIR] [--force]
+                  [--fix NAME=VALUE,...] [--start NAME=VALUE,...] [--input-noise INPUT=STD,...]
+                  [--json OUT] [-o DIR] [--force]
     aeroderiv oem u.csv --model unstable_short_period [--method plain|regression|decoupled|...|all]
     aeroderiv oem q1.csv [q2.csv ...] --model stall_kirchhoff | stall_kirchhoff_lag
 
@@ -52,6 +53,10 @@ def register(subparsers) -> None:
     add_colored_arguments(p)
     p.add_argument("--fix", metavar="NAME=VALUE,...", help="parameters held at given values")
     p.add_argument("--start", metavar="NAME=VALUE,...", help="start values")
+    p.add_argument("--input-noise", metavar="INPUT=STD,...",
+                   help="measurement-noise std of inputs (white, the channel's units): also "
+                   "print the bounds with that noise carried into the estimates (the Cramer-Rao "
+                   "bound takes the inputs as exact)")
     p.add_argument("--max-iter", type=int, default=50)
     p.add_argument("--method", default=None, metavar="METHOD",
                    help="unstable_short_period only: plain (default), regression, decoupled, "
@@ -109,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
             raise AeroderivError(f"{out}: output directory exists and is not empty "
                                  "(use --force to overwrite)")
     paths = [Path(f) for f in args.flights]
+    if args.input_noise and (args.model == "stall_kirchhoff_lag" or getattr(args, "method", None) == "all"):
+        raise AeroderivError("--input-noise: not with --model stall_kirchhoff_lag or --method all "
+                             "(several fits in one table)")
     if args.model == "unstable_short_period" and getattr(args, "method", None) == "all":
         for p in paths:
             if not p.is_file():
@@ -129,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  iteration {k:>2}: det R = {J:.6e}")
     print(f"status {res.status.name.lower()} after {res.iterations} iterations "
           f"(converged: relative change of det R below 1e-4)")
-    for line in _table(res, res.crb_colored is not None):
+    for line in _table(res, res.crb_colored is not None, res.crb_input_noise is not None):
         print(line)
     if res.high_correlations:
         print("correlations above 0.9:")

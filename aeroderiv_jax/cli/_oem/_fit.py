@@ -73,10 +73,13 @@ def _stall_data(paths, states: int):
     return data, notes
 
 
-def _pairs(text: str | None, option: str, model) -> dict:
+def _pairs(text: str | None, option: str, model, names=None, what: str = "parameter") -> dict:
+    """NAME=VALUE,... -> {name: float}; ``names``: the allowed names (default the model's
+    parameters)."""
     out = {}
     if not text:
         return out
+    allowed = tuple(model.start) if names is None else tuple(names)
     for item in text.split(","):
         if not item.strip():
             continue
@@ -84,9 +87,9 @@ def _pairs(text: str | None, option: str, model) -> dict:
         name = name.strip()
         if not sep:
             raise AeroderivError(f"{option}: {item!r}: expected NAME=VALUE")
-        if name not in model.start:
-            raise AeroderivError(f"{option}: unknown parameter {name!r} of model {model.name} "
-                                 f"(has: {', '.join(model.start)})")
+        if name not in allowed:
+            raise AeroderivError(f"{option}: unknown {what} {name!r} of model {model.name} "
+                                 f"(has: {', '.join(allowed)})")
         try:
             v = float(value)
         except ValueError:
@@ -156,9 +159,13 @@ def fit(args: argparse.Namespace):
         raise AeroderivError(f"--max-iter {args.max_iter}: expected >= 0")
     for n in notes:
         print("note: " + n)
+    noise = _pairs(getattr(args, "input_noise", None), "--input-noise", model, model.inputs, "input")
+    bad = [n for n, v in noise.items() if not (v >= 0 and v != float("inf"))]
+    if bad:
+        raise AeroderivError(f"--input-noise: {bad[0]}={noise[bad[0]]!r}: expected a finite std >= 0")
     res = O.oem(model, data, colored=getattr(args, "colored_method", None) or False,
                 max_lag=getattr(args, "max_lag", None),
-                max_iter=args.max_iter)
+                max_iter=args.max_iter, input_noise=noise or None)
     return res, model, data, paths
 
 

@@ -35,13 +35,16 @@ def _quality_doc(res) -> dict:
     }
 
 
-def _table(res, colored: bool) -> list[str]:
+def _table(res, colored: bool, input_noise: bool = False) -> list[str]:
     head = f"{'parameter':<14}{'estimate':>14}{'CRB':>12}{'RSTD %':>9}"
-    lines = [head + (f"{'CRB col.':>12}" if colored else "")]
+    lines = [head + (f"{'CRB col.':>12}" if colored else "")
+             + (f"{'w. input n.':>12}" if input_noise else "")]
     for n in res.names:
         row = f"{n:<14}{res.estimates[n]:>14.6g}{res.crb[n]:>12.3g}{res.rstd[n]:>9.2f}"
         if colored and res.crb_colored:
             row += f"{res.crb_colored[n]:>12.3g}"
+        if input_noise and res.crb_input_noise:
+            row += f"{res.crb_input_noise[n]:>12.3g}"
         lines.append(row)
     fixed = [n for n in res.estimates if n not in res.names]
     if fixed:
@@ -79,20 +82,28 @@ def document(res, model, data, paths, args) -> dict:
     if res.crb_colored is not None:
         doc["std_errors_colored"] = dict(res.crb_colored)
         doc["colored"] = {"estimator": res.colored_method, "max_lag": res.max_lag}
+    if res.input_noise is not None:
+        doc["input_noise"] = dict(res.input_noise)
+        doc["std_errors_input_noise"] = (dict(res.crb_input_noise)
+                                         if res.crb_input_noise is not None else None)
     return doc
 
 
 def _markdown(doc: dict) -> str:
     colored = "std_errors_colored" in doc
+    noisy = bool(doc.get("std_errors_input_noise"))
     lines = [f"# Output error: {doc['model']}", "",
              f"status {doc['status']}, {doc['iterations']} iterations, det R = {doc['det_R']:.5g}",
-             "", f"**{doc['verdict']}**", "", "| parameter | estimate | CRB | RSTD % |" + (" CRB coloured |" if colored else ""),
-             "|---|---:|---:|---:|" + ("---:|" if colored else "")]
+             "", f"**{doc['verdict']}**", "", "| parameter | estimate | CRB | RSTD % |"
+             + (" CRB coloured |" if colored else "") + (" bound with input noise |" if noisy else ""),
+             "|---|---:|---:|---:|" + ("---:|" if colored else "") + ("---:|" if noisy else "")]
     for n in doc["free"]:
         row = (f"| {n} | {doc['estimates'][n]:.6g} | {doc['std_errors'][n]:.3g} | "
                f"{doc['rstd_pct'][n]:.2f} |")
         if colored:
             row += f" {doc['std_errors_colored'][n]:.3g} |"
+        if noisy:
+            row += f" {doc['std_errors_input_noise'][n]:.3g} |"
         lines.append(row)
     if doc["correlations_above_0.9"]:
         lines += ["", "Correlations above 0.9: " + ", ".join(
