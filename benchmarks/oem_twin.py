@@ -10,9 +10,9 @@ fits, on each draw:
   column (:func:`aeroderiv_jax.reproduce.fit_lateral_6dof` on
   :func:`aeroderiv_jax.reproduce.measured_states_flight`);
 * **the bound with input noise**: the same fit's bounds with the inputs' measurement noise
-  carried into the estimates (``oem(..., input_noise=...)``, :mod:`aeroderiv_jax.oem._input_noise`),
-  the noise std of each input taken as the measured minus the noise-free values of the draw
-  (what a user takes from the sensors' specifications);
+  carried into the estimates (``oem(..., input_noise="estimate")``,
+  :mod:`aeroderiv_jax.oem._input_noise`), each input's white-noise level estimated from its own
+  samples (reported beside the twin's actual levels, measured minus noise-free inputs);
 * **OEM, true inputs** (a diagnosis, not a method): the same fit with the inputs the model is
   driven by (da, dr, q, theta, alpha, V, qbar, thrust, ax, az) replaced by their noise-free values,
   the outputs still measured: the case the output-error bound is derived for (noise on the
@@ -77,6 +77,7 @@ def _oem(flight, keys, input_noise=None):
            "success": bool(r.success), "iterations": int(r.iterations)}
     if input_noise is not None:
         out["crb_input_noise"] = [r.crb_input_noise[k] for k in keys]
+        out["input_noise"] = dict(r.input_noise)
     return out
 
 
@@ -122,14 +123,15 @@ def run(draws: int = 12, seeds: int = 1, iterations: int = 3000, pdm: bool = Tru
     T = [truth[k] for k in keys]
     nf = _oem(measured_states_flight(clean, coefficients_from_raw(clean, ATTAS, chain="paper"), ATTAS), keys)
     config = FitConfig(iterations=iterations, seeds=seeds)
-    oem_m, oem_t = [], []
+    oem_m, oem_t, actual = [], [], []
     others = {f"{m} {c}": [] for c in CHAINS for m in (("EEM", "PDM") if pdm else ("EEM",))}
     for r in range(draws):
         raw = simulate_flight(ATTAS, seed=r)
         flights = {c: coefficients_from_raw(raw, ATTAS, chain=c) for c in CHAINS}
         of = measured_states_flight(raw, flights["paper"], ATTAS)
         tf = true_inputs(of, raw)
-        oem_m.append(_oem(of, keys, input_noise=input_noise_levels(of, tf)))
+        oem_m.append(_oem(of, keys, input_noise="estimate"))
+        actual.append(input_noise_levels(of, tf))
         oem_t.append(_oem(tf, keys))
         for c in CHAINS:
             if pdm:
@@ -153,6 +155,10 @@ def run(draws: int = 12, seeds: int = 1, iterations: int = 3000, pdm: bool = Tru
         "oem_status": [x["status"] for x in oem_m], "oem_success": [x["success"] for x in oem_m],
         "oem_true_inputs_status": [x["status"] for x in oem_t],
         "oem_input_noise": summarise(stack(oem_m, "estimates"), stack(oem_m, "crb_input_noise"), T),
+        # the estimated input-noise levels against the twin's actual ones (mean over the draws)
+        "input_noise_estimated_over_actual": {
+            c: float(np.mean([m["input_noise"].get(c, 0.0) / a[c] for m, a in zip(oem_m, actual)]))
+            for c in actual[0] if actual[0][c] > 0},
         "oem_draws": [x["estimates"] for x in oem_m], "oem_crb_draws": [x["crb"] for x in oem_m],
         "others_scatter_pct": {m: (np.asarray(v).std(0, ddof=1).tolist() if draws > 1 else None)
                                for m, v in others.items()},
@@ -184,7 +190,8 @@ def markdown(r: dict) -> str:
         "the draws against the truth, +- the standard error of that mean; scatter: standard deviation "
         "over the draws; CRB: mean over the draws of the white-residual bound (coloured: Morelli's; "
         "with input noise: the bound with the inputs' noise carried into the estimates, "
-        "`oem(..., input_noise=...)`, the noise std of each input measured on the draw); "
+        "`oem(..., input_noise=\"estimate\")`, each input's white-noise level estimated from its own "
+        "samples); "
         "all in % of the truth. EEM and PDM: the whole flight through each coefficient chain; "
         f"{pdm_note}. Command: `{cmd}` ({r['seconds']:.0f} s).",
         "",
@@ -205,6 +212,9 @@ def markdown(r: dict) -> str:
         cells += [f"{r['others_scatter_pct'][m][i]:.2f}" for m in oth]
         lines.append("| " + " | ".join(cells) + " |")
     a = r["aims"]
+    ratio = r["input_noise_estimated_over_actual"]
+    lines += ["", "Estimated input-noise level / the twin's actual one (mean over the draws): "
+              + ", ".join(f"{c} {v:.2f}" for c, v in ratio.items()) + "."]
     lines += ["", f"Aims: OEM mean within {BIAS_AIM_PCT}% of the truth: {sum(a['bias_within_0.3pct'])}/"
               f"{len(keys)}; scatter within {100 * SCATTER_AIM:.0f}% of the mean (white) CRB: "
               f"{sum(a['scatter_within_30pct_of_crb'])}/{len(keys)}; scatter within "

@@ -156,6 +156,12 @@ def test_input_noise_bounds_in_table_json_and_markdown(attas_path, tmp_path):
     assert doc["std_errors_input_noise"]["L_da"] > 1.05 * doc["std_errors"]["L_da"]
     assert "w. input n." in p.stdout
     assert "bound with input noise" in (tmp_path / "rep" / "oem.md").read_text()
+    p = _run(rec, "--model", "lateral", "--input-noise", "estimate", "--json", tmp_path / "e.json",
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "e.json").read_text())
+    assert set(doc["input_noise"]) == {"da", "dr", "beta"} and min(doc["input_noise"].values()) > 0
+    assert all(doc["std_errors_input_noise"][n] >= doc["std_errors"][n] for n in TC01)
     err = _one_line(_run(rec, "--model", "lateral", "--input-noise", "dz=1e-3", cwd=tmp_path))
     assert "--input-noise" in err and "dz" in err
     err = _one_line(_run(rec, "--model", "lateral", "--input-noise", "da=-1", cwd=tmp_path))

@@ -108,3 +108,29 @@ def test_input_noise_errors_name_the_channel():
         O.oem(_model(), data, input_noise=[1e-3])
     r = O.oem(_model(), data)
     assert r.crb_input_noise is None and r.input_noise is None
+
+
+def test_estimated_input_noise_is_the_known_level():
+    """input_noise="estimate": each input's white-noise level from its own samples, within 5% of
+    the std the noise was drawn with (a smooth elevator plus steps; 2 segments of 1500 samples),
+    and 0 for the noise-free step input; oem(..., "estimate") uses exactly those levels."""
+    n = 1500
+    de = _elevator(n)[:, None]
+    rng = np.random.default_rng(4)
+    us = [de + rng.normal(size=de.shape) * 1e-3, de + rng.normal(size=de.shape) * 1e-3]
+    m = _model()
+    y = O.simulate_outputs(m, O.oem_data([np.zeros((n, 2))] * 2, us, DT, [np.zeros(2)] * 2))
+    z = y + rng.normal(size=y.shape) * [1e-3, 2e-3]
+    data = O.oem_data(np.split(z, 2), us, DT, [np.zeros(2)] * 2)
+    est = O.estimate_input_noise(m, data)
+    assert set(est) == {"de"} and abs(est["de"] / 1e-3 - 1) < 0.05, est
+    # noise-free: the smooth part's own curvature reads as 1% of that level (0.005 sin(1.3 t):
+    # second differences of 2.1e-5 at most), steps alone read 0
+    clean = O.oem_data(np.split(y, 2), [de, de], DT, [np.zeros(2)] * 2)
+    assert O.estimate_input_noise(m, clean)["de"] < 0.01e-3
+    steps = de - 0.005 * np.sin(1.3 * np.arange(n) * DT)[:, None]
+    assert O.estimate_input_noise(m, clean._replace(u=(steps, steps)))["de"] < 1e-12
+    r = O.oem(m, data, input_noise="estimate", max_iter=2)
+    assert r.input_noise == est and r.crb_input_noise is not None
+    with pytest.raises(AeroderivError, match="input_noise must be a mapping"):
+        O.oem(m, data, input_noise="guess")

@@ -5,12 +5,11 @@ reference (:func:`excess_windows`) and the white-noise level of a smooth signal
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import scipy.stats
 
 from .._errors import AeroderivError
+from .._noise_level import white_noise_std
 from ._lsq import segment_bounds
 from ._prewhiten import autocovariance
 
@@ -134,7 +133,4 @@ def diff_noise_std(x: np.ndarray, segments=None) -> float:
     1.4826 MAD(d2) / sqrt(6) (d2 of white noise has variance 6 sigma^2; MAD for robustness
     against the signal's own curvature at manoeuvre steps)."""
     x = np.asarray(x, float)
-    d = np.concatenate([np.diff(x[a:b], 2) for a, b in segment_bounds(len(x), segments) if b - a > 2])
-    if d.size == 0:
-        return 0.0
-    return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(6.0))
+    return white_noise_std([x[a:b] for a, b in segment_bounds(len(x), segments)])

@@ -24,6 +24,7 @@ from ._cases import tc01_data as tc01_data
 from ._cases import tc03_data as tc03_data
 from ._cases import tc04_data as tc04_data
 from ._cases import tc11_data as tc11_data
+from ._input_noise import estimate_input_noise as estimate_input_noise
 from ._gn import OemResult as OemResult
 from ._lateral6 import lateral_6dof as lateral_6dof
 from ._lateral6 import lateral_6dof_data as lateral_6dof_data
@@ -59,7 +60,7 @@ __all__ = [
     "OemModel", "OemData", "OemResult", "oem", "oem_data", "output_sensitivities", "simulate_outputs",
     "simulate_segment", "lateral", "lateral_pr", "short_period", "hfb320_longitudinal",
     "tc01_data", "tc03_data", "tc04_data", "tc11_data", "HFB320_X0",
-    "lateral_6dof", "lateral_6dof_data",
+    "lateral_6dof", "lateral_6dof_data", "estimate_input_noise",
     "decoupled", "eigen_shift_data", "eigen_shifted", "measured_states_as_inputs", "stabilized",
     "with_measured_states",
     "stall_kirchhoff", "stall_kirchhoff_lag", "stall_data", "stall_data_from_record",

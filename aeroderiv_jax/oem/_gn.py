@@ -56,7 +56,8 @@ class OemResult:
     each iteration. status: a :class:`~aeroderiv_jax.train.Status`. compile_seconds: compiling
     the two programs (0 on a cache hit); seconds_per_iteration: the mean wall time of one.
     crb_input_noise: the bounds with the inputs' measurement noise ``input_noise`` ({channel:
-    std}, as given) carried into the estimates (:mod:`._input_noise`); None unless asked.
+    std}, as given or estimated; channels with none left out) carried into the estimates
+    (:mod:`._input_noise`); None unless asked.
     """
 
     model: str
@@ -226,9 +227,10 @@ def oem(
     or "newey-west" with ``max_lag``), the one the EEM uses (:mod:`aeroderiv_jax._colored`). inputs: the input
     over an integration step, "hold" (u_k) or "linear" (u_k to u_{k+1}; :mod:`._simulate`).
     input_noise: ``{input channel: noise std}`` (white, in the channel's units; channels not
-    named: exact) to also compute the bounds with that noise carried through the simulation into
-    the estimates (``crb_input_noise``, :mod:`._input_noise`); the white-residual Cramer-Rao bound
-    assumes exact inputs.
+    named: exact), or "estimate" (each input's white-noise level from its own samples), to also
+    compute the bounds with that noise carried through the simulation into the estimates
+    (``crb_input_noise``; the levels used in ``input_noise``; :mod:`._input_noise`); the
+    white-residual Cramer-Rao bound assumes exact inputs.
     """
     if inputs not in ("hold", "linear"):
         raise AeroderivError(f"oem: inputs={inputs!r}: expected 'hold' or 'linear'")
@@ -237,7 +239,7 @@ def oem(
         raise AeroderivError(f"oem: max_iter={max_iter}, tol={tol}, max_halvings={max_halvings}: "
                              "expected max_iter >= 0, tol > 0, max_halvings >= 0")
     model, layout, p, rest = _prepare(model, data, start)
-    sigma_u = None if input_noise is None else input_noise_sigma(model, input_noise)
+    sigma_u = None if input_noise is None else input_noise_sigma(model, input_noise, data)
     (cost_fn, step_fn), compile_s = _compiled(layout, data, diagonal_R, inputs, (p,) + rest)
 
     t0 = time.perf_counter()

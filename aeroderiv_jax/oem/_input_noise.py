@@ -19,7 +19,8 @@ recursion, vmapped over the quantities), never the (N ny) x (N nu) matrix J itse
 R is the fit's, estimated from the residuals, which contain J n too; where the inputs' noise
 dominates an output's residual this counts it twice (measured on the ATTAS twin: a few percent of
 the bounds). The noise levels are the user's (sensor specifications, or a noise estimate of the
-input signals); what the bound predicts is only as good as they are.
+input signals: ``input_noise="estimate"`` takes each input's white-noise level from its own
+samples, :func:`estimate_input_noise`); what the bound predicts is only as good as they are.
 """
 
 from __future__ import annotations
@@ -33,20 +34,31 @@ import numpy as np
 
 from .._compile import CompileCache
 from .._errors import AeroderivError
+from .._noise_level import white_noise_std
 from ._simulate import simulate
 
-__all__ = ["input_noise_sigma", "input_noise_middle"]
+__all__ = ["estimate_input_noise", "input_noise_sigma", "input_noise_middle"]
 
 _CACHE = CompileCache(maxsize=8)
 
 
-def input_noise_sigma(model, input_noise) -> np.ndarray:
+def estimate_input_noise(model, data) -> dict:
+    """{input channel: std}: each input's white-noise level from its own samples, pooled over the
+    segments (:func:`aeroderiv_jax._noise_level.white_noise_std`: the robust second-difference
+    estimate; a noise-free input of steps gives 0, smoothed noise reads low)."""
+    return {c: white_noise_std([np.asarray(u)[:, j] for u in data.u])
+            for j, c in enumerate(model.inputs)}
+
+
+def input_noise_sigma(model, input_noise, data=None) -> np.ndarray:
     """(nu,) standard deviations in the model's input order from ``{channel: std}`` (channels
-    not named: 0). One clear error for an unknown channel or a value that is not a finite
-    number >= 0."""
+    not named: 0) or "estimate" (:func:`estimate_input_noise` on ``data``). One clear error for
+    an unknown channel or a value that is not a finite number >= 0."""
+    if isinstance(input_noise, str) and input_noise == "estimate" and data is not None:
+        input_noise = estimate_input_noise(model, data)
     if not isinstance(input_noise, Mapping):
-        raise AeroderivError("oem: input_noise must be a mapping {input channel: noise std}, "
-                             f"got {type(input_noise).__name__}")
+        raise AeroderivError("oem: input_noise must be a mapping {input channel: noise std} or "
+                             f"'estimate', got {input_noise!r}")
     unknown = sorted(set(input_noise) - set(model.inputs))
     if unknown:
         raise AeroderivError(f"oem: input_noise names {', '.join(map(repr, unknown))}, not inputs of "

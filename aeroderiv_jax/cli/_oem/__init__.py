@@ -1,7 +1,7 @@
 """``aeroderiv oem``: the output-error method on record files or a project CSV.
 
     aeroderiv oem FLIGHT [MORE ...] --model NAME [--x0 first|zero|estimate] [--colored]
-                  [--fix NAME=VALUE,...] [--start NAME=VALUE,...] [--input-noise INPUT=STD,...]
+                  [--fix NAME=VALUE,...] [--start NAME=VALUE,...] [--input-noise INPUT=STD,...|estimate]
                   [--json OUT] [-o DIR] [--force]
     aeroderiv oem u.csv --model unstable_short_period [--method plain|regression|decoupled|...|all]
     aeroderiv oem q1.csv [q2.csv ...] --model stall_kirchhoff | stall_kirchhoff_lag
@@ -53,10 +53,11 @@ def register(subparsers) -> None:
     add_colored_arguments(p)
     p.add_argument("--fix", metavar="NAME=VALUE,...", help="parameters held at given values")
     p.add_argument("--start", metavar="NAME=VALUE,...", help="start values")
-    p.add_argument("--input-noise", metavar="INPUT=STD,...",
-                   help="measurement-noise std of inputs (white, the channel's units): also "
-                   "print the bounds with that noise carried into the estimates (the Cramer-Rao "
-                   "bound takes the inputs as exact)")
+    p.add_argument("--input-noise", metavar="INPUT=STD,...|estimate",
+                   help="measurement-noise std of inputs (white, the channel's units), or "
+                   "'estimate' (each input's from its own samples): also print the bounds with "
+                   "that noise carried into the estimates (the Cramer-Rao bound takes the inputs "
+                   "as exact)")
     p.add_argument("--max-iter", type=int, default=50)
     p.add_argument("--method", default=None, metavar="METHOD",
                    help="unstable_short_period only: plain (default), regression, decoupled, "

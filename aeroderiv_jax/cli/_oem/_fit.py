@@ -159,10 +159,14 @@ def fit(args: argparse.Namespace):
         raise AeroderivError(f"--max-iter {args.max_iter}: expected >= 0")
     for n in notes:
         print("note: " + n)
-    noise = _pairs(getattr(args, "input_noise", None), "--input-noise", model, model.inputs, "input")
-    bad = [n for n, v in noise.items() if not (v >= 0 and v != float("inf"))]
-    if bad:
-        raise AeroderivError(f"--input-noise: {bad[0]}={noise[bad[0]]!r}: expected a finite std >= 0")
+    text = getattr(args, "input_noise", None)
+    if text is not None and text.strip() == "estimate":
+        noise = "estimate"
+    else:
+        noise = _pairs(text, "--input-noise", model, model.inputs, "input")
+        bad = [n for n, v in noise.items() if not (v >= 0 and v != float("inf"))]
+        if bad:
+            raise AeroderivError(f"--input-noise: {bad[0]}={noise[bad[0]]!r}: expected a finite std >= 0")
     res = O.oem(model, data, colored=getattr(args, "colored_method", None) or False,
                 max_lag=getattr(args, "max_lag", None),
                 max_iter=args.max_iter, input_noise=noise or None)
