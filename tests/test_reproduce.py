@@ -123,6 +123,10 @@ def test_oem_column_on_the_twin(twin_with_oem, tmp_path):
     for k, e in oem.items():
         assert e["crb"] > 0 and np.isfinite(e["avg"]) and e["crb_colored"] > 0, k
         assert e["rstd_pct"] == pytest.approx(100 * e["crb"] / abs(e["avg"]), rel=1e-12)
+        assert e["crb_input_noise"] >= e["crb"], k  # the inputs' noise only adds
+    # the inputs' noise levels are read off the twin's inputs: the controls' as the twin draws them
+    assert fit["input_noise"]["da"] == pytest.approx(0.008 * np.pi / 180, rel=0.1)
+    assert fit["input_noise"]["dr"] == pytest.approx(0.015 * np.pi / 180, rel=0.1)
     assert fit["status"] == "CONVERGED" and fit["success"] is True and fit["verdict"].startswith("converged")
     assert fit["segments"] == ["Ail (segment 1)", "Rud (segment 2)"]
     assert rep.timings["oem_seconds"] >= rep.timings["oem_compile_seconds"] >= 0

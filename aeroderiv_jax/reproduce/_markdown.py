@@ -158,6 +158,7 @@ def _oem_markdown(rep: Reproduction, real: bool) -> list[str]:
     fit = t2["OEM_fit"]
     oem = t2["OEM"]
     colored = any("crb_colored" in v for v in oem.values())
+    noisy = any("crb_input_noise" in v for v in oem.values())
     lines = ["## Output error (OEM)", "", oem_sentence(rep), "",
              f"Status {fit['status']}, {fit['iterations']} iterations, det R {fit['det_R']:.4e}, "
              f"success: {'yes' if fit['success'] else '**no**'}; "
@@ -165,8 +166,11 @@ def _oem_markdown(rep: Reproduction, real: bool) -> list[str]:
              f"({rep.timings.get('oem_compile_seconds', float('nan')):.1f} s of it compiling). "
              "The OEM is a measurement beside the "
              "paper's columns: no paper check reads it. Differences in units of the OEM's bound"
-             + (" (white; the coloured-residual bound beside)" if colored else "") + ":", ""]
-    head = ["key", "OEM", "CRB"] + (["CRB coloured"] if colored else []) + [
+             + (" (white; the coloured-residual bound beside)" if colored else "")
+             + (" and the bound with the inputs' noise (levels estimated from the inputs)" if noisy else "")
+             + ":", ""]
+    head = ["key", "OEM", "CRB"] + (["CRB coloured"] if colored else []) + (
+        ["bound with input noise"] if noisy else []) + [
         "PDM", "(PDM - OEM) / CRB", "EEM", "(EEM - OEM) / CRB"]
     if rep.truth:
         head += ["truth", "(OEM - truth) / CRB"]
@@ -176,6 +180,7 @@ def _oem_markdown(rep: Reproduction, real: bool) -> list[str]:
             continue
         o, c = oem[k]["avg"], oem[k]["crb"]
         cells = [k, f"{o:.4f}", f"{c:.4f}"] + ([f"{oem[k].get('crb_colored', float('nan')):.4f}"] if colored else [])
+        cells += [f"{oem[k].get('crb_input_noise', float('nan')):.4f}"] if noisy else []
         for m in ("PDM", "EEM"):
             v = t2[m][k]["avg"]
             cells += [f"{v:.4f}", f"{(v - o) / c:+.1f}" if c > 0 else "-"]

@@ -20,7 +20,9 @@ Model: :func:`aeroderiv_jax.oem.lateral_6dof` (Table 2's keys), the initial stat
 into the whole simulated manoeuvre, which on the twin made the scatter of Cl_r 17 times its
 bound; the output biases are held at 0 (the record's rate and accelerometer biases are removed
 with the values the coefficient chain uses). Bounds: the white-residual Cramer-Rao bound and the
-coloured-residual one (Morelli and Klein, every lag) beside it.
+coloured-residual one (Morelli and Klein, every lag) beside it, and the bound with the inputs'
+noise carried into the estimates (each input's white-noise level estimated from its own samples;
+:mod:`aeroderiv_jax.oem._input_noise`): the white bound takes the inputs as exact.
 """
 
 from __future__ import annotations
@@ -96,7 +98,8 @@ def oem_table(result, keys=None) -> dict:
     """Table 2's entries of an :class:`~aeroderiv_jax.oem.OemResult`: per key ``avg`` (the
     estimate), ``crb`` (its Cramer-Rao bound), ``rstd_pct`` (100 crb / |avg|: the bound's, as the
     EEM's; the OEM has no spread over samples as the PDM has) and, when computed, ``crb_colored``
-    and ``rstd_colored_pct`` (coloured residuals)."""
+    and ``rstd_colored_pct`` (coloured residuals) and ``crb_input_noise`` (the bound with the
+    inputs' noise, :mod:`aeroderiv_jax.oem._input_noise`)."""
     keys = [k for k in (keys or lateral_keys()) if k in result.crb]
     out = {}
     for k in keys:
@@ -106,6 +109,8 @@ def oem_table(result, keys=None) -> dict:
             c = float(result.crb_colored[k])
             e["crb_colored"] = c
             e["rstd_colored_pct"] = 100.0 * c / abs(avg) if avg else None
+        if result.crb_input_noise:
+            e["crb_input_noise"] = float(result.crb_input_noise[k])
         out[k] = e
     return out
 
@@ -130,7 +135,7 @@ def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict, dict]:
     identified model's eigenvalues) and, apart, its timings (seconds, compile_seconds: they
     belong to the run's timings, not to the table, so that the same seed gives the same table)."""
     t0 = time.perf_counter()
-    res, segs = fit_lateral_6dof(oem_flight, aircraft)
+    res, segs = fit_lateral_6dof(oem_flight, aircraft, input_noise="estimate")
     seconds = time.perf_counter() - t0
     fit = {
         "model": "lateral_6dof", "data": oem_flight.name,
@@ -144,7 +149,9 @@ def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict, dict]:
         "high_correlations": [list(c) for c in res.high_correlations],
         "stable": res.stable, "eigenvalues": [[float(np.real(e)), float(np.imag(e))] for e in res.eigenvalues],
         "colored_method": res.colored_method,
+        "input_noise": dict(res.input_noise or {}),
         "bound_note": "rstd_pct is 100 CRB / |estimate| (white residuals), rstd_colored_pct the same with "
-                      "the coloured-residual bound; no RSTD over samples as for the PDM",
+                      "the coloured-residual bound; crb_input_noise the bound with the inputs' noise "
+                      "(levels estimated from the inputs, input_noise); no RSTD over samples as for the PDM",
     }
     return oem_table(res), fit, {"seconds": seconds, "compile_seconds": float(res.compile_seconds)}
