@@ -12,7 +12,7 @@ from aeroderiv_jax.cli import main
 from aeroderiv_jax.eem import eem, eem_table
 from aeroderiv_jax.flight import PAPER_FILES, load_paper_flight, read_attas, read_csv
 
-COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar CX CY CZ CD CL Cl Cm Cn".split()
+COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az CX CY CZ CD CL Cl Cm Cn".split()
 
 
 @pytest.fixture(scope="module")

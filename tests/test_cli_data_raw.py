@@ -24,7 +24,7 @@ from aeroderiv_jax.flight import (
 )
 from aeroderiv_jax.sim import ATTAS_DERIVATIVES, NoiseSpec, manoeuvres_by_name, simulate_flight
 
-COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar CX CY CZ CD CL Cl Cm Cn".split()
+COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az CX CY CZ CD CL Cl Cm Cn".split()
 
 
 def _cli(*args, cwd):

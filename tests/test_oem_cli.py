@@ -166,3 +166,21 @@ def test_input_noise_bounds_in_table_json_and_markdown(attas_path, tmp_path):
     assert "--input-noise" in err and "dz" in err
     err = _one_line(_run(rec, "--model", "lateral", "--input-noise", "da=-1", cwd=tmp_path))
     assert "--input-noise" in err and "da" in err
+
+
+@pytest.mark.slow
+@pytest.mark.real_data
+def test_data_attas_csv_feeds_lateral_6dof(attas_path, tmp_path):
+    """``aeroderiv data attas --paper`` writes the CG accelerations ax, ay, az with the
+    coefficients, so that ``aeroderiv oem CSV --model lateral_6dof`` runs on it as it is."""
+    csv = tmp_path / "f.csv"
+    d = _data("attas", "--paper", "--data-dir", attas_path, "-o", csv, cwd=tmp_path)
+    assert d.returncode == 0, d.stderr
+    assert {"ax", "ay", "az"} <= set(csv.read_text().splitlines()[0].split(","))
+    p = _run(csv, "--model", "lateral_6dof", "--x0", "estimate", "--json", tmp_path / "o.json",
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["status"] == "converged" and len(doc["segments"]) == 3
+    assert doc["outputs"] == ["beta", "p", "r", "phi", "ay"]
+    assert -1.2 < doc["estimates"]["CY_beta"] < -0.9 and -0.85 < doc["estimates"]["Cl_p"] < -0.7

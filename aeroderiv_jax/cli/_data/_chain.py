@@ -12,9 +12,9 @@ from ..._errors import AeroderivError
 from ._paths import _check_output, _resolve
 
 CSV_COLUMNS = (
-    "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar "
+    "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az "
     "CX CY CZ CD CL Cl Cm Cn"
-).split()
+).split()  # ax, ay, az (specific force at the CG): what aeroderiv oem --model lateral_6dof reads
 
 # raw channels the coefficient chain reads (alternatives: da_l + da_r for da, thrust for the pair;
 # alpha, beta, V for the noseboom channels when the flow is measured at the CG)
