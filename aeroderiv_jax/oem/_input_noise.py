@@ -16,9 +16,9 @@ summed over samples and segments. This module computes W exactly: one reverse-mo
 simulation with respect to its inputs per estimated quantity (``jax.vjp`` through the RK4
 recursion, vmapped over the quantities), never the (N ny) x (N nu) matrix J itself.
 
-R is the fit's, estimated from the residuals, which contain J n too; where the inputs' noise
-dominates an output's residual this counts it twice (measured on the ATTAS twin: a few percent of
-the bounds). The noise levels are the user's (sensor specifications, or a noise estimate of the
+R is the fit's, estimated from the residuals, which contain J n too, so that part of the inputs'
+noise is counted twice (on the ATTAS twin, taking the inputs' share out of R changed the bounds by
+up to about 10%; not done here). The noise levels are the user's (sensor specifications, or a noise estimate of the
 input signals: ``input_noise="estimate"`` takes each input's white-noise level from its own
 samples, :func:`estimate_input_noise`); what the bound predicts is only as good as they are.
 """
