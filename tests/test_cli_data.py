@@ -12,7 +12,7 @@ from aeroderiv_jax.cli import main
 from aeroderiv_jax.eem import eem, eem_table
 from aeroderiv_jax.flight import PAPER_FILES, load_paper_flight, read_attas, read_csv
 
-COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az CX CY CZ CD CL Cl Cm Cn".split()
+COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az ay_acc CX CY CZ CD CL Cl Cm Cn".split()
 
 
 @pytest.fixture(scope="module")
@@ -33,9 +33,14 @@ def test_data_writes_csv_and_sidecar(paper_csv, attas_path):
     ref = load_paper_flight(attas_path)
     assert f.segments == ref.segments
     for c in COLUMNS[1:]:
-        np.testing.assert_array_equal(f[c], ref[c], err_msg=c)  # the CSV round trip is exact
+        if c != "ay_acc":
+            np.testing.assert_array_equal(f[c], ref[c], err_msg=c)  # the CSV round trip is exact
     raw = read_attas([attas_path / n for n in PAPER_FILES])
     np.testing.assert_array_equal(f["mach"], raw["mach"])
+    # the accelerometer's lateral signal where it sits, less the bias the chain removed
+    bias = side["preprocessing"]["biases"]["ay_acc"]
+    assert bias != 0
+    np.testing.assert_array_equal(f["ay_acc"], raw["ay_acc"] - bias)
 
 
 def test_data_matched_chain(attas_path, tmp_path):
@@ -44,7 +49,8 @@ def test_data_matched_chain(attas_path, tmp_path):
     f = read_csv(out)
     ref = load_paper_flight(attas_path, chain="matched")
     for c in COLUMNS[1:]:
-        np.testing.assert_array_equal(f[c], ref[c], err_msg=c)
+        if c != "ay_acc":  # the accelerometer's signal less its bias: checked in the test above
+            np.testing.assert_array_equal(f[c], ref[c], err_msg=c)
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["provenance"]["config"]["chain"] == "matched"
     assert not np.array_equal(f["dr"], load_paper_flight(attas_path)["dr"])  # the controls are smoothed

@@ -24,7 +24,7 @@ from aeroderiv_jax.flight import (
 )
 from aeroderiv_jax.sim import ATTAS_DERIVATIVES, NoiseSpec, manoeuvres_by_name, simulate_flight
 
-COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az CX CY CZ CD CL Cl Cm Cn".split()
+COLUMNS = "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az ay_acc CX CY CZ CD CL Cl Cm Cn".split()
 
 
 def _cli(*args, cwd):
@@ -56,7 +56,9 @@ def test_data_raw_subprocess_equals_the_library_chain(sensors_csv):
     raw = read_csv(sensors_csv)
     ref = coefficients_from_raw(raw, ATTAS, biases=raw.meta["biases"], flow_at="noseboom")
     for c in COLUMNS[1:]:
-        np.testing.assert_array_equal(got[c], ref[c], err_msg=c)
+        if c != "ay_acc":
+            np.testing.assert_array_equal(got[c], ref[c], err_msg=c)
+    np.testing.assert_array_equal(got["ay_acc"], raw["ay_acc"] - 0.03)  # the sidecar's bias
     # the biases of the sidecar were removed: the rates are the true ones
     np.testing.assert_allclose(got["p"], raw["p_true"], rtol=0, atol=1e-15)
     side = read_sidecar(d / "flight.csv")

@@ -171,8 +171,9 @@ def test_input_noise_bounds_in_table_json_and_markdown(attas_path, tmp_path):
 @pytest.mark.slow
 @pytest.mark.real_data
 def test_data_attas_csv_feeds_lateral_6dof(attas_path, tmp_path):
-    """``aeroderiv data attas --paper`` writes the CG accelerations ax, ay, az with the
-    coefficients, so that ``aeroderiv oem CSV --model lateral_6dof`` runs on it as it is."""
+    """``aeroderiv data attas --paper`` writes the CG accelerations ax, ay, az and the
+    accelerometer's ay_acc with the coefficients, so that ``aeroderiv oem CSV --model
+    lateral_6dof`` runs on it as it is, with ay at the CG or (--ay sensor) at the accelerometer."""
     csv = tmp_path / "f.csv"
     d = _data("attas", "--paper", "--data-dir", attas_path, "-o", csv, cwd=tmp_path)
     assert d.returncode == 0, d.stderr
@@ -184,3 +185,12 @@ def test_data_attas_csv_feeds_lateral_6dof(attas_path, tmp_path):
     assert doc["status"] == "converged" and len(doc["segments"]) == 3
     assert doc["outputs"] == ["beta", "p", "r", "phi", "ay"]
     assert -1.2 < doc["estimates"]["CY_beta"] < -0.9 and -0.85 < doc["estimates"]["Cl_p"] < -0.7
+    # --ay sensor: the accelerometer's signal (ay_acc, in the same CSV) with the model's pdot, rdot
+    p = _run(csv, "--model", "lateral_6dof", "--x0", "estimate", "--ay", "sensor", "--json",
+             tmp_path / "s.json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["status"] == "converged" and s["outputs"] == ["beta", "p", "r", "phi", "ay_acc"]
+    assert s["estimates"]["CY_beta"] != doc["estimates"]["CY_beta"]
+    err = _one_line(_run(csv, "--model", "lateral", "--ay", "sensor", cwd=tmp_path))
+    assert "--ay" in err and "lateral_6dof" in err

@@ -9,8 +9,8 @@ channels (what ``aeroderiv simulate`` writes, or a user's own instrumentation: a
 V_nb, ax_acc, ay_acc, az_acc, p, q, r, phi, theta, da, de, dr, rho, thrust_l, thrust_r; see
 docs/csv-format.md). Both run the coefficient chain of the paper's Sec. III
 (:func:`aeroderiv_jax.flight.coefficients_from_raw`) and write ``flight.csv`` (t, alpha, beta, V,
-p, q, r, phi, theta, da, de, dr, qbar, pstar, qstar, rstar, ax, ay, az, CX, CY, CZ, CD, CL, Cl, Cm, Cn: at the
-CG, SI) and beside it ``flight.json`` (aircraft with its reference lengths, segments,
+p, q, r, phi, theta, da, de, dr, qbar, pstar, qstar, rstar, ax, ay, az, ay_acc, CX, CY, CZ, CD, CL, Cl, Cm, Cn: at the
+CG, SI, but for ay_acc: the accelerometer's lateral signal less its bias) and beside it ``flight.json`` (aircraft with its reference lengths, segments,
 preprocessing, source files with their SHA-256, provenance; for ``raw`` also the truth and extra
 terms of a simulated input).
 

@@ -12,9 +12,11 @@ from ..._errors import AeroderivError
 from ._paths import _check_output, _resolve
 
 CSV_COLUMNS = (
-    "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az "
+    "t alpha beta V p q r phi theta da de dr qbar pstar qstar rstar ax ay az ay_acc "
     "CX CY CZ CD CL Cl Cm Cn"
-).split()  # ax, ay, az (specific force at the CG): what aeroderiv oem --model lateral_6dof reads
+).split()
+# ax, ay, az (specific force at the CG) and ay_acc (the accelerometer's lateral signal where it
+# sits, biases removed): what aeroderiv oem --model lateral_6dof reads (--ay cg or sensor)
 
 # raw channels the coefficient chain reads (alternatives: da_l + da_r for da, thrust for the pair;
 # alpha, beta, V for the noseboom channels when the flow is measured at the CG)
@@ -35,12 +37,18 @@ def _parse_rows(text: str) -> list[int]:
 
 
 def _chain(args, raw, aircraft, **kw):
+    """The coefficient chain's flight, plus ay_acc: the accelerometer's lateral signal with the
+    bias the chain removed (for lateral_6dof's ay at the sensor)."""
+    import numpy as np
+
     from ...flight import coefficients_from_raw
 
-    return coefficients_from_raw(
+    fd = coefficients_from_raw(
         raw, aircraft, smoother=args.smoother, savgol_window=args.savgol_window,
         savgol_order=args.savgol_order, chain=args.chain, **kw,
     )
+    bias = (fd.meta.get("preprocessing", {}).get("biases") or {}).get("ay_acc", 0.0)
+    return fd.with_channels(ay_acc=np.asarray(raw["ay_acc"], float) - bias)
 
 
 def _report(out: Path, side: Path, fd, aircraft) -> None:

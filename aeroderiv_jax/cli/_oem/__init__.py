@@ -1,7 +1,7 @@
 """``aeroderiv oem``: the output-error method on record files or a project CSV.
 
     aeroderiv oem FLIGHT [MORE ...] --model NAME [--x0 first|zero|estimate] [--colored]
-                  [--fix NAME=VALUE,...] [--start NAME=VALUE,...] [--input-noise INPUT=STD,...|estimate]
+                  [--fix NAME=VALUE,...] [--start NAME=VALUE,...] [--ay cg|sensor] [--input-noise INPUT=STD,...|estimate]
                   [--json OUT] [-o DIR] [--force]
     aeroderiv oem u.csv --model unstable_short_period [--method plain|regression|decoupled|...|all]
     aeroderiv oem q1.csv [q2.csv ...] --model stall_kirchhoff | stall_kirchhoff_lag
@@ -53,6 +53,10 @@ def register(subparsers) -> None:
     add_colored_arguments(p)
     p.add_argument("--fix", metavar="NAME=VALUE,...", help="parameters held at given values")
     p.add_argument("--start", metavar="NAME=VALUE,...", help="start values")
+    p.add_argument("--ay", choices=("cg", "sensor"), default=None,
+                   help="lateral_6dof only: fit the lateral specific force at the CG (channel ay, "
+                   "the default) or where the accelerometer sits (channel ay_acc, with the "
+                   "model's own angular accelerations: nothing differentiated)")
     p.add_argument("--input-noise", metavar="INPUT=STD,...|estimate",
                    help="measurement-noise std of inputs (white, the channel's units), or "
                    "'estimate' (each input's from its own samples): also print the bounds with "
@@ -115,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
             raise AeroderivError(f"{out}: output directory exists and is not empty "
                                  "(use --force to overwrite)")
     paths = [Path(f) for f in args.flights]
+    if args.ay is not None and args.model != "lateral_6dof":
+        raise AeroderivError(f"--ay: only for --model lateral_6dof, not {args.model}")
     if args.input_noise and (args.model == "stall_kirchhoff_lag" or getattr(args, "method", None) == "all"):
         raise AeroderivError("--input-noise: not with --model stall_kirchhoff_lag or --method all "
                              "(several fits in one table)")

@@ -14,7 +14,7 @@ from ..._errors import AeroderivError
 def _models():
     from ... import oem as O
 
-    def csv6(paths):
+    def csv6(paths, ay="cg"):
         from ...aircraft import ATTAS, Aircraft
         from ...flight import read_csv
 
@@ -23,7 +23,7 @@ def _models():
             fl = read_csv(p)
             ac = fl.meta.get("aircraft")
             ac = Aircraft.from_dict(dict(ac), source=str(p)) if isinstance(ac, dict) else ATTAS
-            d = O.lateral_6dof_data(fl, ac)
+            d = O.lateral_6dof_data(fl, ac, ay=ay)
             if dt is not None and abs(d.dt - dt) > 1e-6 * dt:
                 raise AeroderivError(f"{p}: sample time {d.dt:g} s differs from {dt:g} s")
             dt = d.dt
@@ -141,8 +141,9 @@ def fit(args: argparse.Namespace):
             raise AeroderivError("hfb320_longitudinal: one record file (hfb320_1_10.asc)")
         data, model = O.tc04_data(paths[0]), make()
     elif args.model == "lateral_6dof":
-        data, ac = build(paths)
-        model = make(ac)
+        ay = getattr(args, "ay", None) or "cg"
+        data, ac = build(paths, ay)
+        model = make(ac, ay=ay)
     else:
         data, model = build(paths), make()
     fixed = _pairs(args.fix, "--fix", model)
