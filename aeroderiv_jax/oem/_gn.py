@@ -284,19 +284,12 @@ def oem(
     in_mid = None
     if sigma_u is not None and np.all(np.isfinite(F)) and np.all(np.isfinite(S)):
         in_mid = input_noise_middle(layout, data, p, *rest[:3], S, R, sigma_u, inputs)
-    res = _result(model, layout, data, np.asarray(p), y, S, R, F, it, history, status,
-                  colored, compile_s, seconds / max(it, 1), tol)
-    if sigma_u is None:
-        return res
-    crb_in = None
-    cov = _crb._inverse(F) if np.all(np.isfinite(F)) else None
-    if in_mid is not None and cov is not None and np.all(np.isfinite(cov)):
-        crb_in = dict(zip(layout.names, _crb.bounds(cov + cov @ in_mid @ cov).tolist()))
-    used = {c: float(v) for c, v in zip(model.inputs, sigma_u) if v > 0}
-    return dataclasses.replace(res, crb_input_noise=crb_in, input_noise=used)
+    return _result(model, layout, data, np.asarray(p), y, S, R, F, it, history, status,
+                   colored, compile_s, seconds / max(it, 1), tol, sigma_u, in_mid)
 
 
-def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, compile_s, spi, tol):
+def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, compile_s, spi, tol,
+            sigma_u=None, in_mid=None):
     names = layout.names
     cov = _crb._inverse(F) if np.all(np.isfinite(F)) else np.full_like(F, np.nan)
     crb = _crb.bounds(cov)
@@ -312,6 +305,9 @@ def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, co
         Rinv = np.linalg.inv(R)
         M = colored_middle_segments(v, S, cuts.tolist(), Rinv, method=method, max_lag=max_lag, xp=np)
         crb_col = dict(zip(names, _crb.bounds(cov @ M @ cov).tolist()))
+    crb_in = None  # the inputs' noise carried into the estimates (._input_noise)
+    if in_mid is not None and np.all(np.isfinite(cov)):
+        crb_in = dict(zip(names, _crb.bounds(cov + cov @ in_mid @ cov).tolist()))
     with np.errstate(divide="ignore", invalid="ignore"):
         rstd = 100.0 * crb / np.abs(p)
     ratios = _quality.fit_ratios(np.split(v, cuts), data.z)
@@ -330,6 +326,9 @@ def _result(model, layout, data, p, y, S, R, F, it, history, status, colored, co
         fit_ratios=dict(zip(model.outputs, ratios.tolist())),
         fit_quality=_quality.fit_quality(ratios),
         eigenvalues=tuple(complex(e) for e in ev), stable=stable,
+        crb_input_noise=crb_in,
+        input_noise=None if sigma_u is None else {
+            c: float(v) for c, v in zip(model.inputs, sigma_u) if v > 0},
     )
 
 

@@ -174,7 +174,7 @@ def lateral_6dof(aircraft: Aircraft = ATTAS, *, biases: bool = False, g: float =
                     doc=lateral_6dof.__doc__)
 
 
-_NEEDED = ("beta", "p", "r", "phi", "ay", "da", "dr", "V", "alpha", "theta", "q", "ax", "az")
+_NEEDED_INPUTS = ("da", "dr", "V", "alpha", "theta", "q", "ax", "az")
 
 
 def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None,
@@ -188,8 +188,9 @@ def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None,
     their indices, default all); x0 = each segment's first measured beta, p, r, phi.
     """
     name = getattr(flight, "name", "flight")
-    ay_name = _ay_channel(ay, f"{name}: lateral_6dof_data")
-    needed = _NEEDED[:4] + (ay_name,) + _NEEDED[5:]
+    _ay_channel(ay, f"{name}: lateral_6dof_data")
+    outputs = lateral_6dof_outputs(ay)
+    needed = outputs + _NEEDED_INPUTS
     missing = [c for c in needed if c not in flight]
     if "qbar" not in flight and "rho" not in flight:
         missing.append("qbar (or rho)")
@@ -211,7 +212,7 @@ def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None,
     for i, s in selected_segments(flight, segments, name):
         if s.stop - s.start < 2:
             raise AeroderivError(f"{name}: segment {i} has fewer than two samples")
-        z = np.column_stack([ch[c][s] for c in LATERAL_6DOF_OUTPUTS[:4] + (ay_name,)])
+        z = np.column_stack([ch[c][s] for c in outputs])
         zs.append(z)
         us.append(np.column_stack([ch[c][s] for c in LATERAL_6DOF_INPUTS]))
         x0s.append(z[0, :4].copy())
