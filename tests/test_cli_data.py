@@ -33,8 +33,7 @@ def test_data_writes_csv_and_sidecar(paper_csv, attas_path):
     ref = load_paper_flight(attas_path)
     assert f.segments == ref.segments
     for c in COLUMNS[1:]:
-        if c != "ay_acc":
-            np.testing.assert_array_equal(f[c], ref[c], err_msg=c)  # the CSV round trip is exact
+        np.testing.assert_array_equal(f[c], ref[c], err_msg=c)  # the CSV round trip is exact
     raw = read_attas([attas_path / n for n in PAPER_FILES])
     np.testing.assert_array_equal(f["mach"], raw["mach"])
     # the accelerometer's lateral signal where it sits, less the bias the chain removed
@@ -49,8 +48,7 @@ def test_data_matched_chain(attas_path, tmp_path):
     f = read_csv(out)
     ref = load_paper_flight(attas_path, chain="matched")
     for c in COLUMNS[1:]:
-        if c != "ay_acc":  # the accelerometer's signal less its bias: checked in the test above
-            np.testing.assert_array_equal(f[c], ref[c], err_msg=c)
+        np.testing.assert_array_equal(f[c], ref[c], err_msg=c)
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["provenance"]["config"]["chain"] == "matched"
     assert not np.array_equal(f["dr"], load_paper_flight(attas_path)["dr"])  # the controls are smoothed

@@ -56,8 +56,7 @@ def test_data_raw_subprocess_equals_the_library_chain(sensors_csv):
     raw = read_csv(sensors_csv)
     ref = coefficients_from_raw(raw, ATTAS, biases=raw.meta["biases"], flow_at="noseboom")
     for c in COLUMNS[1:]:
-        if c != "ay_acc":
-            np.testing.assert_array_equal(got[c], ref[c], err_msg=c)
+        np.testing.assert_array_equal(got[c], ref[c], err_msg=c)
     np.testing.assert_array_equal(got["ay_acc"], raw["ay_acc"] - 0.03)  # the sidecar's bias
     # the biases of the sidecar were removed: the rates are the true ones
     np.testing.assert_allclose(got["p"], raw["p_true"], rtol=0, atol=1e-15)

@@ -63,7 +63,7 @@ def _truth(n=300, dt=0.04, seed=0, ac=ATTAS):
     CX, CY, CZ = F.T / qS
     truth = {
         "V": V, "alpha": alpha, "beta": beta, "p": omega[:, 0], "q": omega[:, 1], "r": omega[:, 2],
-        "ax": a_cg[:, 0], "ay": a_cg[:, 1], "az": a_cg[:, 2],
+        "ax": a_cg[:, 0], "ay": a_cg[:, 1], "az": a_cg[:, 2], "ay_acc": acc[:, 1],
         "CX": CX, "CY": CY, "CZ": CZ,
         "CL": CX * np.sin(alpha) - CZ * np.cos(alpha),
         "CD": -CX * np.cos(alpha) - CZ * np.sin(alpha),
@@ -99,7 +99,7 @@ def _tol(truth, name, dt=0.04):
     return 64 * EPS * scale
 
 
-@pytest.mark.parametrize("name", ["V", "alpha", "beta", "p", "q", "r", "ax", "ay", "az", "CX", "CY", "CZ",
+@pytest.mark.parametrize("name", ["V", "alpha", "beta", "p", "q", "r", "ax", "ay", "az", "ay_acc", "CX", "CY", "CZ",
                                   "CL", "CD", "Cl", "Cm", "Cn", "pstar", "qstar", "rstar", "qbar", "da",
                                   "pdot"])
 def test_chain_recovers_known_truth(name):

@@ -144,8 +144,10 @@ def coefficients_from_raw(
     smoothed once, alike; module docstring).
 
     Returns a FlightData on the same time and segments with t, alpha, beta, V, p, q, r, phi,
-    theta, (psi), da, de, dr, rho, qbar, pstar, qstar, rstar, ax, ay, az, pdot, qdot, rdot, CX,
-    CY, CZ, CD, CL, Cl, Cm, Cn and meta (aircraft with its reference lengths, segments,
+    theta, (psi), da, de, dr, rho, qbar, pstar, qstar, rstar, ax, ay, az (the specific force at
+    the CG), ay_acc (the accelerometer's lateral signal where it sits, less its bias: what
+    lateral_6dof's ``ay="sensor"`` output fits), pdot, qdot, rdot, CX, CY, CZ, CD, CL, Cl, Cm, Cn
+    and meta (aircraft with its reference lengths, segments,
     settings, sources).
     """
     if not isinstance(aircraft, Aircraft):
@@ -250,6 +252,7 @@ def coefficients_from_raw(
         ax=a_cg[:, 0],
         ay=a_cg[:, 1],
         az=a_cg[:, 2],
+        ay_acc=acc[:, 1],
         pdot=omega_dot[:, 0],
         qdot=omega_dot[:, 1],
         rdot=omega_dot[:, 2],

@@ -37,18 +37,14 @@ def _parse_rows(text: str) -> list[int]:
 
 
 def _chain(args, raw, aircraft, **kw):
-    """The coefficient chain's flight, plus ay_acc: the accelerometer's lateral signal with the
-    bias the chain removed (for lateral_6dof's ay at the sensor)."""
-    import numpy as np
-
+    """The coefficient chain's flight (with ay_acc, the accelerometer's lateral signal less its
+    bias, for lateral_6dof's ay at the sensor)."""
     from ...flight import coefficients_from_raw
 
-    fd = coefficients_from_raw(
+    return coefficients_from_raw(
         raw, aircraft, smoother=args.smoother, savgol_window=args.savgol_window,
         savgol_order=args.savgol_order, chain=args.chain, **kw,
     )
-    bias = (fd.meta.get("preprocessing", {}).get("biases") or {}).get("ay_acc", 0.0)
-    return fd.with_channels(ay_acc=np.asarray(raw["ay_acc"], float) - bias)
 
 
 def _report(out: Path, side: Path, fd, aircraft) -> None:

@@ -114,6 +114,7 @@ def _x0(data, model, how: str):
 def fit(args: argparse.Namespace):
     """(result, model, data, paths) of the command's fit (also used by tests)."""
     from ... import oem as O
+    from ...oem._input_noise import input_noise_sigma
 
     paths = [Path(f) for f in args.flights]
     for p in paths:
@@ -165,9 +166,10 @@ def fit(args: argparse.Namespace):
         noise = "estimate"
     else:
         noise = _pairs(text, "--input-noise", model, model.inputs, "input")
-        bad = [n for n, v in noise.items() if not (v >= 0 and v != float("inf"))]
-        if bad:
-            raise AeroderivError(f"--input-noise: {bad[0]}={noise[bad[0]]!r}: expected a finite std >= 0")
+        try:  # the library's own check, said of the option
+            input_noise_sigma(model, noise)
+        except AeroderivError as e:
+            raise AeroderivError(f"--input-noise: {str(e).removeprefix('oem: ')}") from None
     res = O.oem(model, data, colored=getattr(args, "colored_method", None) or False,
                 max_lag=getattr(args, "max_lag", None),
                 max_iter=args.max_iter, input_noise=noise or None)
