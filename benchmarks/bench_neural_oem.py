@@ -84,7 +84,8 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
     e = eem_table(eem(coef))["EEM"]
     start = fit_flight(coef, fit_config)
     chain = method_tables(start.model, start.X, start.Y, methods=("PDM",))["PDM"]
-    res = train_output_error(start.model, lateral_6dof_data(of, ATTAS, segments=segs), ATTAS, oe_config)
+    res = train_output_error(start.model, lateral_6dof_data(of, ATTAS, segments=segs, ay=oe_config.ay),
+                             ATTAS, oe_config)
     neural = neural_oem_tables(res)["PDM"]
     return {
         "neural OE": [neural[k]["avg"] for k in keys], "OEM": [oem_res.estimates[k] for k in keys],
@@ -98,13 +99,13 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
 
 
 def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterations: int = 300,
-             log=print, oe_method: str = "scg") -> dict:
+             log=print, oe_method: str = "scg", ay: str = "cg") -> dict:
     t0 = time.perf_counter()
     truth = simulate_flight(ATTAS, seed=0, noise=None).meta["truth"]
     keys = [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
     T = [truth[k] for k in keys]
     fc = FitConfig(iterations=iterations, seeds=seeds)
-    oc = NeuralOemConfig(iterations=oe_iterations, method=oe_method)
+    oc = NeuralOemConfig(iterations=oe_iterations, method=oe_method, ay=ay)
     rows = []
     for r in range(draws):
         rows.append(one_draw(r, keys, fc, oc))
@@ -113,7 +114,7 @@ def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterati
             f"{rows[-1]['oe_status']}, iterations {rows[-1]['oe_iterations']})")
     crb = np.mean([x["oem_crb"] for x in rows], axis=0)
     out = {"keys": keys, "truth": dict(zip(keys, T)), "draws": draws, "network_seeds": seeds,
-           "iterations": iterations, "oe_iterations": oe_iterations, "oe_method": oe_method,
+           "iterations": iterations, "oe_iterations": oe_iterations, "oe_method": oe_method, "ay": ay,
            "oe_iterations_run": [x["oe_iterations"] for x in rows],
            "summary": {m: _summary([x[m] for x in rows], T, crb) for m in METHODS},
            "oem_crb_pct": (100 * crb / np.abs(T)).tolist(),
@@ -134,14 +135,17 @@ def markdown_twin(r: dict) -> str:
     meth = r.get("oe_method", "scg")
     cmd = (f"python -m benchmarks.bench_neural_oem --draws {r['draws']} --seeds {r['network_seeds']} "
            f"--iterations {r['iterations']} --oe-iterations {r['oe_iterations']}"
-           + ("" if meth == "scg" else f" --oe-method {meth}"))
+           + ("" if meth == "scg" else f" --oe-method {meth}")
+           + (" --ay sensor" if r.get("ay") == "sensor" else ""))
     what = ("SCG iterations of output error" if meth == "scg" else
             f"at most that many {meth} iterations of output error (run: "
             f"{', '.join(str(i) for x in r['oe_iterations_run'] for i in x)}; status "
             f"{', '.join(str(st) for x in r['oe_status'] for st in x)}, 0 converged, 1 the limit)")
     lines = [f"ATTAS twin, noise as measured on the records, {r['draws']} noise draws (seeds 0-"
              f"{r['draws'] - 1}); {r['network_seeds']} network seed(s), {r['iterations']} SCG iterations on "
-             f"the coefficients, then {r['oe_iterations']} {what}. bias: mean "
+             f"the coefficients, then {r['oe_iterations']} {what}"
+             + ("; neural OE ay at the accelerometer" if r.get("ay") == "sensor" else "; neural OE ay at the CG")
+             + ". bias: mean "
              "over the draws against the truth +- its standard error; scatter: std over the draws; "
              f"all % of the truth. Command: `{cmd}` ({r['seconds']:.0f} s, load average at the end "
              f"{r['load_average_at_end'][0]:.1f} on 2 cores).", "",
@@ -232,6 +236,9 @@ def main(argv=None) -> int:
                     help="output-error SCG iterations (default 300 on the twin, 3000 with --speed)")
     ap.add_argument("--oe-method", default="scg", choices=("scg", "bfgs", "gauss-newton"),
                     help="output-error optimiser on the twin (default scg)")
+    ap.add_argument("--ay", default="cg", choices=("cg", "sensor"),
+                    help="the neural OE's lateral specific force at the CG (default) or at the "
+                    "accelerometer (the OEM column beside it fits the accelerometer's)")
     ap.add_argument("--speed", action="store_true", help="time a training on the paper's records")
     ap.add_argument("--attas", default=None, help="folder of the ATTAS records (--speed)")
     ap.add_argument("--no-checkpoint", action="store_true",
@@ -249,7 +256,7 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
         res = run_twin(a.draws, a.seeds, a.iterations, a.oe_iterations or 300, log=err,
-                       oe_method=a.oe_method)
+                       oe_method=a.oe_method, ay=a.ay)
         md = markdown_twin(res)
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if a.output:

@@ -245,6 +245,41 @@ def test_the_hybrid_model_is_lateral_6dof_with_the_networks_coefficients(twin, u
         np.testing.assert_allclose(hyb.output(x, u, net), lin.output(x, u, th), rtol=1e-13, atol=1e-15)
 
 
+def test_the_hybrid_sensor_output_is_the_cg_value_carried_by_the_lever_arm(twin, untrained):
+    """ay="sensor": the hybrid model's fifth output (ay_acc) carried back to the CG by the
+    coefficient chain's NumPy transfer (flight._coefficients.accel_to_cg, with the model's own
+    pdot and rdot) is the CG model's ay; the states and the other outputs are the CG model's;
+    and it is lateral_6dof(ay="sensor") with the network's coefficients as constants."""
+    from aeroderiv_jax.flight._coefficients import accel_to_cg
+    from aeroderiv_jax.nn import predict, seed_slice
+    from aeroderiv_jax.oem import lateral_6dof
+
+    cg, sensor = N.neural_lateral_6dof(ATTAS), N.neural_lateral_6dof(ATTAS, ay="sensor")
+    assert sensor.outputs[-1] == "ay_acc" and cg.outputs[-1] == "ay"
+    lin = lateral_6dof(ay="sensor")
+    net = seed_slice(untrained, 0)
+    data = lateral_6dof_data(twin, ay="sensor")
+    for k in (3, 120):
+        x, u = jnp.asarray(data.z[0][k, :4]), jnp.asarray(data.u[0][k])
+        y_cg, y_s = np.asarray(cg.output(x, u, net)), np.asarray(sensor.output(x, u, net))
+        xdot = np.asarray(sensor.state(x, u, net))
+        np.testing.assert_array_equal(xdot, np.asarray(cg.state(x, u, net)))
+        np.testing.assert_array_equal(y_s[:4], y_cg[:4])
+        omega = np.array([[float(x[1]), float(u[5]), float(x[2])]])
+        omega_dot = np.array([[xdot[1], 0.3, xdot[2]]])  # qdot does not enter the y component
+        back = accel_to_cg(np.array([[0.1, y_s[4], -9.0]]), omega, omega_dot, ATTAS.accelerometer)
+        np.testing.assert_allclose(back[0, 1], y_cg[4], rtol=0, atol=1e-12 * max(1.0, abs(y_cg[4])))
+        b, V = ATTAS.span, u[2]
+        c = predict(net, jnp.stack([x[0], x[1] * b / (2 * V), x[2] * b / (2 * V), u[0], u[1]]))
+        th = {n: 0.0 for n in lin.start}
+        th.update(CY_0=c[0], Cl_0=c[1], Cn_0=c[2])
+        np.testing.assert_allclose(y_s, lin.output(x, u, th), rtol=1e-13, atol=1e-15)
+    with pytest.raises(AeroderivError, match="ay must be 'cg' or 'sensor'"):
+        N.neural_lateral_6dof(ATTAS, ay="acc")
+    with pytest.raises(AeroderivError, match="ay="):
+        N.NeuralOemConfig(ay="CG")
+
+
 @pytest.mark.slow
 def test_twin_check_small(twin):
     """The twin, noise-free; the start is the paper's coefficient fit through the paper's chain
@@ -276,13 +311,15 @@ def test_cli_fit_by_output_error(tmp_path, twin):
     path = tmp_path / "flight.csv"
     write_csv(path, twin, sidecar=True)
     out = tmp_path / "oe"
+    # the accelerometer's ay (the default, at the CG, is what the library tests above train)
     r = run_cli("fit", path, "--by", "output-error", "--iterations", 60, "--seeds", 2,
-                "--oe-iterations", ITERS, "-o", out)
+                "--oe-iterations", ITERS, "--ay", "sensor", "-o", out)
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "derivatives.json").read_text())
     assert doc["by"] == "output-error" and {"PDM", "PDM_coefficients", "EEM", "truth"} <= set(doc)
     train = json.loads((out / "train.json").read_text())
     oe = train["output_error"]
+    assert oe["outputs"] == ["beta", "p", "r", "phi", "ay_acc"] and oe["config"]["ay"] == "sensor"
     assert len(oe["final_cost"]) == 2 and all(c <= s for c, s in zip(oe["final_cost"], oe["start_cost"]))
     assert (out / "model.npz").is_file()
     assert (out / "segment_0.png").is_file() and (out / "segment_1.png").is_file()

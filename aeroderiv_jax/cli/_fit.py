@@ -64,6 +64,10 @@ def register(sub):
                    help="--by output-error: output-error iterations (default 3000)")
     p.add_argument("--oe-method", choices=("scg", "bfgs"), default="scg",
                    help="--by output-error: optimiser (default scg)")
+    p.add_argument("--ay", choices=("cg", "sensor"), default="cg",
+                   help="--by output-error: the lateral specific force fitted at the CG (channel ay, "
+                   "default) or where the accelerometer sits (channel ay_acc, with the network's "
+                   "own pdot, rdot in the lever-arm term: no differentiated rate in the data)")
     p.add_argument("--x0", choices=("estimate", "data"), default="estimate",
                    help="--by output-error: each segment's initial state estimated (default) or "
                    "held at its first measured sample")
@@ -176,7 +180,8 @@ def _segment_figure(res, i, name):
     ok = np.flatnonzero(res.ok)
     ys = y[ok] if ok.size else y
     t = res.data.t[i] if res.data.t else res.data.dt * np.arange(z.shape[0])
-    labels = ("beta, rad", "p, rad/s", "r, rad/s", "phi, rad", "ay, m/s^2")
+    labels = ("beta, rad", "p, rad/s", "r, rad/s", "phi, rad",
+              "ay_acc (accelerometer), m/s^2" if res.config.ay == "sensor" else "ay, m/s^2")
     fig = Figure(figsize=(8, 1.6 * z.shape[1] + 0.6))
     axes = fig.subplots(z.shape[1], 1, sharex=True, squeeze=False)[:, 0]
     for k, ax in enumerate(axes):
@@ -194,6 +199,8 @@ def _segment_figure(res, i, name):
 def _oe_record(res) -> dict:
     import numpy as np
 
+    from ..oem._lateral6 import lateral_6dof_outputs
+
     return {
         "method": res.config.method, "config": res.config.to_dict(),
         "iterations": res.iterations.tolist(), "status": res.status.tolist(),
@@ -201,7 +208,7 @@ def _oe_record(res) -> dict:
         "final_cost": res.cost.tolist(), "cost_history": np.asarray(res.history).tolist(),
         "cost": "J = 0.5 log det R (R: residual covariance, diagonal), per sample",
         "R_diagonal": [np.diag(R).tolist() for R in res.R],
-        "x0": res.x0.tolist(), "outputs": ["beta", "p", "r", "phi", "ay"],
+        "x0": res.x0.tolist(), "outputs": list(lateral_6dof_outputs(res.config.ay)),
         "compile_seconds": res.compile_seconds, "run_seconds": res.run_seconds,
         "seconds_per_iteration": res.seconds_per_iteration, "program_memory_bytes": res.memory,
         "n_fun": res.n_fun.tolist(), "n_grad": res.n_grad.tolist(),
@@ -241,10 +248,11 @@ def run_output_error(args) -> int:
     flight = read_csv(args.flight)
     check_channels(flight, inputs, outputs)
     aircraft = _aircraft(flight, args.flight)
-    data = lateral_6dof_data(flight, aircraft, segments=segments)
+    data = lateral_6dof_data(flight, aircraft, segments=segments, ay=args.ay)
     config = FitConfig(inputs=inputs, outputs=outputs, arch=args.arch, method=args.method,
                        iterations=args.iterations, seeds=args.seeds, seed=args.seed, hvp=args.hvp)
-    oe_config = NeuralOemConfig(method=args.oe_method, iterations=args.oe_iterations, x0=args.x0)
+    oe_config = NeuralOemConfig(method=args.oe_method, iterations=args.oe_iterations, x0=args.x0,
+                                ay=args.ay)
     out = prepare_output_dir(args.output, force=args.force)
     n = sum(z.shape[0] for z in data.z)
     print(f"{args.flight}: {flight.n_samples} samples; {args.seeds} seed(s) of {args.arch}: "

@@ -6,7 +6,8 @@ error, read the derivatives off.
    start, close enough to the data that the simulation does not diverge at the first step;
 2. :func:`~aeroderiv_jax.neural_oem.train_output_error` of those networks, every seed, inside
    the lateral equations on the segments of the output-error flight
-   (:func:`aeroderiv_jax.oem.lateral_6dof_data`: measured beta, p, r, phi, ay);
+   (:func:`aeroderiv_jax.oem.lateral_6dof_data`: measured beta, p, r, phi and ay at the CG or
+   at the accelerometer, ``config.ay``);
 3. :func:`~aeroderiv_jax.neural_oem.neural_oem_tables` of the trained networks (PDM, Eq. 25),
    and of the start beside them.
 """
@@ -50,7 +51,7 @@ def fit_output_error(coefficients, flight=None, aircraft: Aircraft = ATTAS, *,
     fc = fit_config or FitConfig()
     fc = fc.replace(inputs=NETWORK_INPUTS, outputs=NETWORK_OUTPUTS)
     flight = coefficients if flight is None else flight
-    data = lateral_6dof_data(flight, aircraft, segments=segments)  # fails early on bad channels
+    data = lateral_6dof_data(flight, aircraft, segments=segments, ay=config.ay)  # fails early on bad channels
     start = fit_flight(coefficients, fc, progress=progress)
     res = train_output_error(start.model, data, aircraft, config, progress=progress)
     tables = neural_oem_tables(res)

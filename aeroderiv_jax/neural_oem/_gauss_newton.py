@@ -124,7 +124,7 @@ def _gn_seed(flat, lin, cost, config: NeuralOemConfig, args, seed: int, callback
 def _train_gauss_newton(start, data, aircraft, config, g, params, args, template, progress,
                         callback, t_wall) -> NeuralOemResult:
     # forward mode needs no jax.checkpoint: the tangents travel with the primal, nothing is stored
-    model = neural_lateral_6dof(aircraft, g=g, checkpoint=False)
+    model = neural_lateral_6dof(aircraft, g=g, checkpoint=False, ay=config.ay)
     n_seeds = params["w"][0].shape[0]
     one = jax.tree_util.tree_map(lambda a: a[0], params)
     key = ("neural_oem_gn", config.inputs, config.diagonal_R, model.state, model.output,

@@ -16,8 +16,8 @@ outputs keep their physical meaning, and the derivatives read off it (PDM) are i
 Table 2.
 
 States beta, p, r, phi; inputs and outputs those of ``lateral_6dof``
-(:data:`~aeroderiv_jax.oem._lateral6.LATERAL_6DOF_INPUTS`, outputs beta, p, r, phi, ay); no
-output biases.
+(:data:`~aeroderiv_jax.oem._lateral6.LATERAL_6DOF_INPUTS`, outputs beta, p, r, phi and ay at
+the CG or ay_acc at the accelerometer, ``ay="cg"|"sensor"``); no output biases.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
 from ..nn import Model, predict
-from ..oem._lateral6 import (LATERAL_6DOF_INPUTS, LATERAL_6DOF_OUTPUTS, LATERAL_6DOF_STATES,
+from ..oem._lateral6 import (LATERAL_6DOF_INPUTS, LATERAL_6DOF_STATES, lateral_6dof_outputs,
                              lateral_equations, rate_regressors)
 from ..oem._model import OemModel
 from ..sim._eom import G0
@@ -44,7 +44,7 @@ NETWORK_OUTPUTS = ("CY", "Cl", "Cn")
 
 
 @functools.lru_cache(maxsize=16)
-def _functions(ac: Aircraft, g: float, checkpoint: bool):
+def _functions(ac: Aircraft, g: float, checkpoint: bool, ay: str):
     b = ac.span
 
     def coefs(x, u, net):
@@ -52,7 +52,7 @@ def _functions(ac: Aircraft, g: float, checkpoint: bool):
         c = predict(net, chi)
         return c[0], c[1], c[2]
 
-    state, output = lateral_equations(ac, g, coefs)
+    state, output = lateral_equations(ac, g, coefs, ay)
     if checkpoint:
         # the residuals of each RK4 stage (network activations, the equations' intermediates) are
         # recomputed in the backward pass instead of stored: only the stage's (x, u) are kept
@@ -72,7 +72,7 @@ def check_network(net: Model) -> None:
 
 
 def neural_lateral_6dof(aircraft: Aircraft = ATTAS, *, g: float = G0,
-                        checkpoint: bool = False) -> OemModel:
+                        checkpoint: bool = False, ay: str = "cg") -> OemModel:
     """The lateral-directional equations of ``aircraft`` with the network as aerodynamic model
     (module docstring), an :class:`~aeroderiv_jax.oem.OemModel` whose ``theta`` is an
     :class:`~aeroderiv_jax.nn.Model` of (beta, pstar, rstar, da, dr) -> (CY, Cl, Cn).
@@ -80,12 +80,16 @@ def neural_lateral_6dof(aircraft: Aircraft = ATTAS, *, g: float = G0,
     Simulate it with :func:`aeroderiv_jax.oem.simulate_segment` (the project's one RK4
     integrator); its data are :func:`aeroderiv_jax.oem.lateral_6dof_data`'s. ``checkpoint``:
     wrap the state equations in ``jax.checkpoint`` (less memory for reverse mode, one more
-    forward evaluation per stage). It has no scalar parameters (``start`` is empty): it is fitted
+    forward evaluation per stage). ``ay``: the fifth output at the CG ("cg", output ``ay``) or
+    at the accelerometer ("sensor", output ``ay_acc``, with the network's own pdot and rdot in
+    the lever-arm term: no differentiated rate in the data), as :func:`aeroderiv_jax.oem.lateral_6dof`'s;
+    give :func:`~aeroderiv_jax.oem.lateral_6dof_data` the same ``ay``. It has no scalar parameters (``start`` is empty): it is fitted
     by :func:`~aeroderiv_jax.neural_oem.train_output_error`, not by the Gauss-Newton ``oem``.
     """
     if not isinstance(aircraft, Aircraft):
         raise AeroderivError(f"neural_lateral_6dof: expected an Aircraft, got {type(aircraft).__name__}")
-    state, output = _functions(aircraft, float(g), bool(checkpoint))
+    outputs = lateral_6dof_outputs(ay)  # one clear error for a bad ay
+    state, output = _functions(aircraft, float(g), bool(checkpoint), ay)
     return OemModel("neural_lateral_6dof", states=LATERAL_6DOF_STATES, inputs=LATERAL_6DOF_INPUTS,
-                    outputs=LATERAL_6DOF_OUTPUTS, start={}, state=state, output=output,
+                    outputs=outputs, start={}, state=state, output=output,
                     doc=neural_lateral_6dof.__doc__)

@@ -76,6 +76,9 @@ class NeuralOemConfig:
     every iteration); chunk: iterations per compiled chunk (None: iterations/50, at least 10).
     Gauss-Newton only: tol, ``oem``'s convergence test on the relative change of det R;
     lm_lambda, the first damping; lm_steps, the trials (damping x 10 each) per iteration.
+    ay: the lateral specific force fitted at the CG ("cg", data channel ``ay``) or where the
+    accelerometer sits ("sensor", ``ay_acc``: nothing differentiated;
+    :func:`~aeroderiv_jax.neural_oem.neural_lateral_6dof`).
     """
 
     method: str = "scg"
@@ -89,6 +92,7 @@ class NeuralOemConfig:
     tol: float = 1e-4
     lm_lambda: float = 1e-8
     lm_steps: int = 16
+    ay: str = "cg"
 
     def __post_init__(self):
         if self.method not in NEURAL_OEM_METHODS:
@@ -99,6 +103,8 @@ class NeuralOemConfig:
             raise AeroderivError(f"output error: iterations={it!r}: expected an integer >= 0")
         if self.x0 not in _X0:
             raise AeroderivError(f"output error: x0={self.x0!r}: expected 'estimate' or 'data'")
+        if self.ay not in ("cg", "sensor"):
+            raise AeroderivError(f"output error: ay={self.ay!r}: expected 'cg' or 'sensor'")
         if self.inputs not in ("linear", "hold"):
             raise AeroderivError(f"output error: inputs={self.inputs!r}: expected 'linear' or 'hold'")
         if self.chunk is not None and (not isinstance(self.chunk, (int, np.integer)) or self.chunk < 1):
@@ -214,7 +220,7 @@ def _memory(executable) -> dict:
 
 def _problem(start: Model, data: OemData, aircraft, config, g):
     check_network(start)
-    model = neural_lateral_6dof(aircraft, g=g, checkpoint=config.checkpoint)
+    model = neural_lateral_6dof(aircraft, g=g, checkpoint=config.checkpoint, ay=config.ay)
     check_data(model, data)
     nb = batch_ndim(start)
     if nb > 1:

@@ -95,7 +95,8 @@ def lateral_equations(ac: Aircraft, g: float, coefs, ay: str = "cg"):
     ey = float(ac.engine_y)
     det = Ixx * Izz - Ixz * Ixz
 
-    def state(x, u, th):
+    def dynamics(x, u, th):
+        """(xdot, CY): the state derivatives and the side-force coefficient they used."""
         beta, p, r, phi = x[0], x[1], x[2], x[3]
         V, alpha, theta, q, qbar, ax, az, T, dT = (u[i] for i in range(2, 11))
         CY, Cl, Cn = coefs(x, u, th)
@@ -111,7 +112,10 @@ def lateral_equations(ac: Aircraft, g: float, coefs, ay: str = "cg"):
         pdot = (Izz * L + Ixz * N) / det
         rdot = (Ixz * L + Ixx * N) / det
         phidot = p + (q * sph + r * cph) * jnp.tan(theta)
-        return jnp.stack([betadot, pdot, rdot, phidot])
+        return jnp.stack([betadot, pdot, rdot, phidot]), CY
+
+    def state(x, u, th):
+        return dynamics(x, u, th)[0]
 
     ay_at_sensor = ay == "sensor"
 
@@ -119,11 +123,14 @@ def lateral_equations(ac: Aircraft, g: float, coefs, ay: str = "cg"):
         return th[name] if isinstance(th, dict) and name in th else 0.0
 
     def output(x, u, th):
-        CY = coefs(x, u, th)[0]
+        if ay_at_sensor:  # the aerodynamic model evaluated once for CY, pdot and rdot
+            xdot, CY = dynamics(x, u, th)
+            pdot, rdot = xdot[1], xdot[2]
+        else:
+            CY = coefs(x, u, th)[0]
         ay = u[6] * S * CY / m
         if ay_at_sensor:
             p, r, q = x[1], x[2], u[5]
-            pdot, rdot = state(x, u, th)[1:3]
             ay = (ay + rdot * xa - pdot * za + q * (p * xa + q * ya + r * za)
                   - ya * (p * p + q * q + r * r))
         return jnp.stack([x[0] + bias(th, "by_beta"), x[1] + bias(th, "by_p"),
