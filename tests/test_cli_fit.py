@@ -145,6 +145,10 @@ def test_bad_input_is_one_line(tmp_path, flight_csv):
     _one_line_error(r, "--noise-draws")
     r = aeroderiv("reproduce", "--compare-seeds", -1, "-o", tmp_path / "o6")
     _one_line_error(r, "--compare-seeds")
+    r = aeroderiv("reproduce", "--neural-oe", -1, "-o", tmp_path / "o6")
+    _one_line_error(r, "--neural-oe")
+    r = aeroderiv("reproduce", "--neural-oe", 5, "--no-oem", "-o", tmp_path / "o6")
+    _one_line_error(r, "--no-oem")
     assert not (tmp_path / "o6").exists()
 
 

@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from aeroderiv_jax import AeroderivError
 from aeroderiv_jax.paper import PDM_RSTD_BY_OUTPUT, TABLE2_PDM
 
 
@@ -92,17 +93,21 @@ def test_no_oem_option():
     assert p.parse_args(["reproduce", "--no-oem"]).no_oem is True
 
 
+NOE_ITERS = 4
+
+
 @pytest.fixture(scope="module")
 def twin_with_oem():
-    """A short reproduction on the twin with the OEM column (and one with the column switched off)."""
+    """A short reproduction on the twin with the OEM and neural output-error columns (2 seeds), and
+    one with both switched off."""
     from aeroderiv_jax.reproduce import ReproduceConfig, reproduction_flights, run_reproduction
 
     fl = reproduction_flights(None, noise_draws=0, log=lambda s: None)
-    cfg = ReproduceConfig(seeds=1, iterations=5, table1_iterations=0, joint=False, compare_seeds=0,
-                          noise_draws=0)
+    cfg = ReproduceConfig(seeds=2, iterations=5, table1_iterations=0, joint=False, compare_seeds=0,
+                          noise_draws=0, neural_oe_iterations=NOE_ITERS)
     rep = run_reproduction(fl.flight, cfg, truth=fl.truth, oem_flight=fl.oem, log=lambda s: None)
-    off = run_reproduction(fl.flight, dataclasses.replace(cfg, oem=False), truth=fl.truth,
-                           oem_flight=fl.oem, log=lambda s: None)
+    off = run_reproduction(fl.flight, dataclasses.replace(cfg, oem=False, neural_oe_iterations=0),
+                           truth=fl.truth, oem_flight=fl.oem, log=lambda s: None)
     return fl, rep, off
 
 
@@ -143,6 +148,55 @@ def test_oem_column_on_the_twin(twin_with_oem, tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "## Output error (OEM)" in report and "oem_seconds" in report
     assert "OEM error %" in report  # the OEM beside the others against the truth
+
+
+@pytest.mark.slow
+def test_neural_oe_column_on_the_twin(twin_with_oem, tmp_path):
+    """Table 2's neural output-error column: the PDM column's networks trained by output error;
+    its start is the PDM column (the same networks read off at the same samples: at 0 iterations
+    it would be that column), every seed's J fell, the seeds' spread beside; in the files; the
+    paper checks as without it; off by default and refused with a bad count."""
+    import json
+
+    from aeroderiv_jax._keys import lateral_keys
+    from aeroderiv_jax.aircraft import ATTAS
+    from aeroderiv_jax.neural_oem import NeuralOemConfig, neural_oem_tables, train_output_error
+    from aeroderiv_jax.oem import lateral_6dof_data
+    from aeroderiv_jax.reproduce import ReproduceConfig, paper_checks, write_reproduction
+    from aeroderiv_jax.reproduce._oem import oem_segments
+
+    fl, rep, off = twin_with_oem
+    noe, seeds, fit = rep.table2["neural_OE"], rep.table2["neural_OE_seeds"], rep.table2["neural_OE_fit"]
+    assert list(noe) == list(lateral_keys()) and list(seeds) == list(lateral_keys())
+    assert len(fit["cost"]) == 2 and all(c < s for c, s in zip(fit["cost"], fit["start_cost"]))
+    assert fit["iterations"] == [NOE_ITERS, NOE_ITERS] and all(fit["ok"])
+    assert fit["segments"] == ["Ail (segment 1)", "Rud (segment 2)"]
+    # the same training by hand: the column is its PDM at the reproduction's samples
+    data = lateral_6dof_data(fl.oem, ATTAS, segments=oem_segments(fl.oem), ay="sensor")
+    res = train_output_error(rep.model, data, ATTAS, NeuralOemConfig(iterations=NOE_ITERS, ay="sensor"))
+    ref = neural_oem_tables(res, rep.X)["PDM"]
+    for k in noe:
+        assert noe[k]["avg"] == pytest.approx(ref[k]["avg"], rel=1e-9, abs=1e-12), k
+    # and the start read off the same way is the PDM column itself (the derivatives; the constants
+    # are the network's prediction less the derivative terms, the PDM column's the measured
+    # coefficients')
+    start = neural_oem_tables(res, rep.X, model=res.start)["PDM"]
+    for k in [k for k in noe if not k.endswith("_0")]:
+        assert start[k]["avg"] == pytest.approx(rep.table2["PDM"][k]["avg"], rel=1e-9, abs=1e-12), k
+    assert rep.timings["neural_oe_seconds"] >= rep.timings["neural_oe_compile_seconds"] >= 0
+    assert "neural_OE" not in off.table2 and "neural_oe_seconds" not in off.timings
+    assert paper_checks(rep, real=False) == paper_checks(dataclasses.replace(
+        rep, table2={k: v for k, v in rep.table2.items() if not k.startswith(("OEM", "neural_OE"))}),
+        real=False)
+    write_reproduction(rep, tmp_path, real=False, provenance={}, aircraft=ATTAS)
+    t2 = json.loads((tmp_path / "table2.json").read_text())
+    assert t2["neural_OE"]["Cl_p"]["avg"] == noe["Cl_p"]["avg"] and t2["neural_OE_fit"]["cost"] == fit["cost"]
+    md = (tmp_path / "table2.md").read_text()
+    assert "| neural OE AVG | neural OE RSTD % |" in md and f"trained {NOE_ITERS} SCG iterations" in md
+    assert "neural OE error %" in (tmp_path / "report.md").read_text()
+    assert ReproduceConfig().neural_oe_iterations == 0
+    with pytest.raises(AeroderivError, match="neural_oe_iterations"):
+        ReproduceConfig(neural_oe_iterations=-1)
 
 
 @pytest.mark.slow

@@ -5,7 +5,8 @@ The files are assembled and written by :func:`aeroderiv_jax.report.fit_results` 
 
 ``--by output-error`` (:mod:`aeroderiv_jax.neural_oem`): the networks fitted on the coefficients
 as above are then trained inside the lateral equations of motion on the flight's CG channels
-(beta, p, r, phi, ay measured; ``--oe-iterations``, ``--oe-method``, ``--x0``, ``--segments``),
+(beta, p, r, phi measured and ay at the CG, or ay_acc at the accelerometer with ``--ay sensor``;
+``--oe-iterations``, ``--oe-method``, ``--x0``, ``--segments``),
 and the derivatives are read off the trained networks. The same files (derivatives.json with
 ``PDM`` the output-error network's, ``PDM_coefficients`` the start's, ``EEM``; train.json with
 both trainings; model.npz the trained networks) and a measured-against-simulated figure per

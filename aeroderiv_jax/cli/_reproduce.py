@@ -46,6 +46,11 @@ def register(sub):
     p.add_argument("--no-oem", action="store_true",
                    help="skip Table 2's OEM column (the output-error method, lateral_6dof on the Ail "
                    "and Rud manoeuvres, fitted to the measured states)")
+    p.add_argument("--neural-oe", type=int, default=0, metavar="N",
+                   help="add Table 2's neural output-error column: the PDM networks then trained N "
+                   "SCG iterations by output error inside lateral_6dof's equations on the Ail and "
+                   "Rud manoeuvres (ay at the accelerometer); default 0: skipped (about 0.1-0.2 s "
+                   "per iteration and seed here)")
     p.add_argument("-o", "--output", metavar="OUT", help=f"output directory (default ./{DEFAULT_OUT}, "
                    "or a fresh numbered one beside it if that is taken)")
     p.add_argument("--force", action="store_true", help="write into an existing, non-empty OUT")
@@ -81,6 +86,10 @@ def run(args) -> int:
             raise AeroderivError(f"--{name} {getattr(args, name)}: must be at least 1")
     if args.table1_iterations < 0:
         raise AeroderivError(f"--table1-iterations {args.table1_iterations}: must be >= 0")
+    if args.neural_oe < 0:
+        raise AeroderivError(f"--neural-oe {args.neural_oe}: must be >= 0 (0 skips the column)")
+    if args.neural_oe and args.no_oem:
+        raise AeroderivError("--neural-oe: needs the OEM column's data (leave out --no-oem)")
     if args.compare_seeds < 0:
         raise AeroderivError(f"--compare-seeds {args.compare_seeds}: must be >= 0")
     if args.noise_draws != 0 and args.noise_draws < MIN_NOISE_DRAWS:
@@ -99,7 +108,7 @@ def run(args) -> int:
         seeds=args.seeds, seed=args.seed, iterations=args.iterations,
         table1_iterations=args.table1_iterations, joint=not args.no_joint, chain=args.chain,
         compare_seeds=min(args.compare_seeds, args.seeds), noise_draws=0 if fl.real else args.noise_draws,
-        oem=not args.no_oem,
+        oem=not args.no_oem, neural_oe_iterations=args.neural_oe,
     )
     from ..train import _loop
 
@@ -129,6 +138,10 @@ def run(args) -> int:
         fit = rep.table2["OEM_fit"]
         print(f"  OEM (lateral_6dof, {' + '.join(fit['segments'])}): {fit['verdict']} "
               f"[{rep.timings.get('oem_seconds', 0.0):.1f} s]")
+    if "neural_OE_fit" in rep.table2:
+        fit = rep.table2["neural_OE_fit"]
+        print(f"  neural OE ({args.neural_oe} SCG iterations, {' + '.join(fit['segments'])}): "
+              f"{fit['message']} [{rep.timings.get('neural_oe_seconds', 0.0):.1f} s]")
     for line in outcome["lines"][1:]:  # and again where the output ends
         print(line)
     print(f"wrote {len(summary['files'])} files to {out}/ (report.md: every check)")

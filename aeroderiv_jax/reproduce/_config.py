@@ -49,7 +49,9 @@ class ReproduceConfig:
     ``chain`` the preprocessing chain, the other one fitted with ``compare_seeds`` seeds;
     ``noise_draws`` of the twin's noise floor (0 or at least :data:`MIN_NOISE_DRAWS`); ``oem``:
     Table 2's OEM column beside (``lateral_6dof`` on the Ail and Rud manoeuvres, when
-    :func:`run_reproduction` is given their measured states)."""
+    :func:`run_reproduction` is given their measured states); ``neural_oe_iterations``: when
+    positive, Table 2's neural output-error column beside (the PDM networks then trained that
+    many SCG iterations by output error on the same manoeuvres; 0, the default, skips it)."""
 
     seeds: int = 5
     seed: int = 0
@@ -63,12 +65,16 @@ class ReproduceConfig:
     compare_seeds: int = 2
     noise_draws: int = 16
     oem: bool = True
+    neural_oe_iterations: int = 0
 
     def __post_init__(self):
         if self.chain not in CHAINS:
             raise AeroderivError(f"ReproduceConfig: chain must be one of {', '.join(CHAINS)}, got {self.chain!r}")
         if self.compare_seeds < 0:
             raise AeroderivError(f"ReproduceConfig: compare_seeds must be >= 0, got {self.compare_seeds}")
+        n = self.neural_oe_iterations
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise AeroderivError(f"ReproduceConfig: neural_oe_iterations must be an integer >= 0, got {n!r}")
         if self.noise_draws != 0 and self.noise_draws < MIN_NOISE_DRAWS:
             raise AeroderivError(f"ReproduceConfig: noise_draws must be 0 or at least {MIN_NOISE_DRAWS}, "
                                  f"got {self.noise_draws}")

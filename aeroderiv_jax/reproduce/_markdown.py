@@ -12,8 +12,26 @@ __all__ = ["table1_markdown", "table2_body", "table2_page", "chain_sentence", "r
 def table2_body(rep: Reproduction, *, real: bool) -> str:
     """Table 2 in the paper's layout: PDM, delta, EEM, OEM (when fitted; and the twin's truth),
     beside the printed values on the real records (the paper has no OEM column)."""
-    tabs = {k: rep.table2[k] for k in ("PDM", "delta", "EEM", "OEM", "truth") if k in rep.table2}
+    names = {"PDM": "PDM", "delta": "delta", "EEM": "EEM", "OEM": "OEM", "neural_OE": "neural OE",
+             "truth": "truth"}
+    tabs = {label: rep.table2[k] for k, label in names.items() if k in rep.table2}
     return table2_markdown(tabs, paper=PAPER if real else None)
+
+
+def neural_oe_sentence(rep: Reproduction) -> str:
+    """What the neural output-error column is, and how its training ended ("" without it)."""
+    fit = rep.table2.get("neural_OE_fit")
+    if not fit:
+        return ""
+    n = rep.config.neural_oe_iterations
+    drop = ", ".join(f"{a:.3f} -> {b:.3f}" for a, b in zip(fit["start_cost"], fit["cost"]))
+    return (f"neural OE: the PDM column's networks trained {n} SCG iterations by output error inside "
+            f"`lateral_6dof`'s equations on the {' and '.join(fit['segments'])} manoeuvres "
+            f"({fit['samples']} samples; beta, p, r, phi and ay at the accelerometer measured, initial "
+            "states estimated, nothing differentiated), then read off by the PDM at the PDM column's "
+            "samples (the constants: the networks' prediction less the derivative terms); its RSTD is "
+            f"over samples and seeds, as the PDM's. Training: {fit['message']}; "
+            f"J per seed {drop}.")
 
 
 def oem_sentence(rep: Reproduction) -> str:
@@ -41,6 +59,8 @@ def table2_page(rep: Reproduction, *, real: bool, aircraft=None) -> str:
     ]
     if "OEM_fit" in rep.table2:
         head.append(oem_sentence(rep))
+    if "neural_OE_fit" in rep.table2:
+        head.append(neural_oe_sentence(rep))
     if lref:
         head.append(f"Cl and Cn are referred to {lref} m; p = p b/(2V), r = r b/(2V) with b = {aircraft.span} m.")
     return "\n".join(head) + "\n\n" + table2_body(rep, real=real) + "\n"
@@ -113,7 +133,8 @@ def _truth_markdown(rep: Reproduction) -> list[str]:
     chain, alt = rep.config.chain, other_chain(rep.config.chain)
     t2, truth = rep.table2, rep.truth
     cols = [("PDM", f"PDM {chain}"), (f"PDM_{alt}_chain", f"PDM {alt}"), ("EEM", f"EEM {chain}"),
-            (f"EEM_{alt}_chain", f"EEM {alt}"), ("OEM", "OEM"), ("PDM_exact_channels", "PDM exact channels")]
+            (f"EEM_{alt}_chain", f"EEM {alt}"), ("OEM", "OEM"), ("neural_OE", "neural OE"),
+            ("PDM_exact_channels", "PDM exact channels")]
     cols = [(m, lab) for m, lab in cols if m in t2]
     pdms = [(m, c) for m, c in (("PDM", chain), (f"PDM_{alt}_chain", alt)) if m in t2]
     floor = t2.get("noise_floor")

@@ -35,7 +35,7 @@ from .._errors import AeroderivError
 from .._keys import lateral_keys
 from ..flight import FlightData
 
-__all__ = ["OEM_SEGMENT_NAMES", "measured_states_flight", "oem_segments", "oem_column",
+__all__ = ["OEM_SEGMENT_NAMES", "measured_states_flight", "oem_segments", "oem_column", "neural_oe_column",
            "oem_table"]
 
 #: The manoeuvres the OEM column is fitted to, as two segments: the paper's Ail1 and Rud1
@@ -155,3 +155,44 @@ def oem_column(oem_flight: FlightData, aircraft) -> tuple[dict, dict, dict]:
                       "(levels estimated from the inputs, input_noise); no RSTD over samples as for the PDM",
     }
     return oem_table(res), fit, {"seconds": seconds, "compile_seconds": float(res.compile_seconds)}
+
+
+def neural_oe_column(model, oem_flight: FlightData, aircraft, iterations: int, X, *,
+                     progress: bool = True) -> tuple[dict, dict, dict, dict]:
+    """(table, seeds, fit, timings): Table 2's neural output-error column. ``model``: the PDM
+    networks of the reproduction (every seed), trained ``iterations`` SCG iterations by output
+    error inside ``lateral_6dof``'s equations
+    (:func:`~aeroderiv_jax.neural_oem.train_output_error`, ``ay="sensor"``, initial states
+    estimated) on the Ail and Rud manoeuvres of ``oem_flight`` (the OEM column's data), then read
+    off by the PDM at the samples ``X`` (the reproduction's, so that the column stands on the
+    same samples as the PDM column it started from): ``table`` pooled over the seeds whose run is
+    ok, ``seeds`` the spread over those seeds (Eq. 25 over seeds), ``fit`` the training's status
+    and cost per seed."""
+    from ..neural_oem import NeuralOemConfig, neural_oem_tables, train_output_error
+    from ..oem import lateral_6dof_data
+    from ..train import Status
+
+    segs = oem_segments(oem_flight)
+    data = lateral_6dof_data(oem_flight, aircraft, segments=segs, ay="sensor")
+    config = NeuralOemConfig(iterations=int(iterations), ay="sensor")
+    t0 = time.perf_counter()
+    res = train_output_error(model, data, aircraft, config, progress=progress)
+    seconds = time.perf_counter() - t0
+    tabs = neural_oem_tables(res, X)
+    keys = [k for k in lateral_keys() if k in tabs["PDM"]]
+    fit = {
+        "model": "neural_lateral_6dof", "data": oem_flight.name,
+        "segments": [f"{OEM_SEGMENT_NAMES[i]} (segment {s})" for i, s in enumerate(segs)],
+        "samples": int(sum(z.shape[0] for z in data.z)), "x0": "estimated per segment",
+        "ay": "ay_acc at the accelerometer (the networks' own pdot, rdot in the lever-arm term)",
+        "start": "the PDM column's networks (every seed)", "method": "scg",
+        "iterations": [int(i) for i in np.asarray(res.iterations)],
+        "status": [Status(int(c)).name for c in np.asarray(res.status)], "message": res.message,
+        "ok": [bool(o) for o in np.asarray(res.ok)],
+        "start_cost": [float(c) for c in np.asarray(res.start_cost)],
+        "cost": [float(c) for c in np.asarray(res.cost)],
+        "cost_definition": "J = 0.5 log det R (R: the residuals' diagonal covariance), per sample",
+        "derivatives_at": "the PDM column's samples (the whole flight)",
+    }
+    return ({k: tabs["PDM"][k] for k in keys}, {k: tabs["PDM_seeds"][k] for k in keys}, fit,
+            {"seconds": seconds, "compile_seconds": float(res.compile_seconds)})

@@ -84,7 +84,9 @@ def run_reproduction(
     ``noise_floor``: :func:`twin_noise_floor` of the twin (kept as ``table2["noise_floor"]``);
     ``oem_flight``: the measured states of the same records (:func:`measured_states_flight`),
     for Table 2's OEM column when ``config.oem`` (``table2["OEM"]``, the fit's status and verdict
-    in ``table2["OEM_fit"]``; ``aircraft`` default ATTAS).
+    in ``table2["OEM_fit"]``; ``aircraft`` default ATTAS), and for the neural output-error
+    column when ``config.neural_oe_iterations`` (``table2["neural_OE"]``, ``["neural_OE_seeds"]``,
+    ``["neural_OE_fit"]``; :func:`~aeroderiv_jax.reproduce._oem.neural_oe_column`).
     """
     t_start = time.perf_counter()
     timings = {}
@@ -166,6 +168,20 @@ def run_reproduction(
         timings["oem_seconds"] = time.perf_counter() - t0
         timings["oem_compile_seconds"] = oem_times["compile_seconds"]
         log(f"OEM: {table2['OEM_fit']['verdict']}")
+    # --- the PDM networks trained by output error on the same manoeuvres (neural output error)
+    if config.neural_oe_iterations and oem_flight is not None:
+        from ..aircraft import ATTAS
+        from ._oem import neural_oe_column
+
+        log(f"neural output error: the PDM networks ({config.seeds} seeds), "
+            f"{config.neural_oe_iterations} SCG iterations inside lateral_6dof on the Ail and Rud manoeuvres")
+        t0 = time.perf_counter()
+        (table2["neural_OE"], table2["neural_OE_seeds"], table2["neural_OE_fit"],
+         noe_times) = neural_oe_column(model, oem_flight, aircraft or ATTAS,
+                                       config.neural_oe_iterations, X)
+        timings["neural_oe_seconds"] = time.perf_counter() - t0
+        timings["neural_oe_compile_seconds"] = noe_times["compile_seconds"]
+        log(f"neural output error: {table2['neural_OE_fit']['message']}")
     if noise_floor:
         table2["noise_floor"] = noise_floor
         if "seconds" in noise_floor:

@@ -15,7 +15,8 @@ from ._markdown import report_markdown, table1_markdown, table2_page
 __all__ = ["write_reproduction", "table2_file"]
 
 #: The Table 2 columns of table2.json (one results table each); the ``*_chain`` tables join them.
-TABLE2_FILE_COLUMNS = ("PDM", "delta", "EEM", "OEM", "OEM_fit", "truth", "PDM_exact_channels")
+TABLE2_FILE_COLUMNS = ("PDM", "delta", "EEM", "OEM", "OEM_fit", "neural_OE", "neural_OE_seeds", "neural_OE_fit",
+                      "truth", "PDM_exact_channels")
 
 
 def table2_file(rep: Reproduction) -> dict:
