@@ -99,13 +99,14 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
 
 
 def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterations: int = 300,
-             log=print, oe_method: str = "scg", ay: str = "cg") -> dict:
+             log=print, oe_method: str = "scg", ay: str = "cg", oe_tol: float | None = None) -> dict:
     t0 = time.perf_counter()
     truth = simulate_flight(ATTAS, seed=0, noise=None).meta["truth"]
     keys = [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
     T = [truth[k] for k in keys]
     fc = FitConfig(iterations=iterations, seeds=seeds)
-    oc = NeuralOemConfig(iterations=oe_iterations, method=oe_method, ay=ay)
+    oc = NeuralOemConfig(iterations=oe_iterations, method=oe_method, ay=ay,
+                         **({} if oe_tol is None else {"tol": oe_tol}))
     rows = []
     for r in range(draws):
         rows.append(one_draw(r, keys, fc, oc))
@@ -115,6 +116,7 @@ def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterati
     crb = np.mean([x["oem_crb"] for x in rows], axis=0)
     out = {"keys": keys, "truth": dict(zip(keys, T)), "draws": draws, "network_seeds": seeds,
            "iterations": iterations, "oe_iterations": oe_iterations, "oe_method": oe_method, "ay": ay,
+           "oe_tol": oe_tol,
            "oe_iterations_run": [x["oe_iterations"] for x in rows],
            "summary": {m: _summary([x[m] for x in rows], T, crb) for m in METHODS},
            "oem_crb_pct": (100 * crb / np.abs(T)).tolist(),
@@ -136,7 +138,8 @@ def markdown_twin(r: dict) -> str:
     cmd = (f"python -m benchmarks.bench_neural_oem --draws {r['draws']} --seeds {r['network_seeds']} "
            f"--iterations {r['iterations']} --oe-iterations {r['oe_iterations']}"
            + ("" if meth == "scg" else f" --oe-method {meth}")
-           + (" --ay sensor" if r.get("ay") == "sensor" else ""))
+           + (" --ay sensor" if r.get("ay") == "sensor" else "")
+           + (f" --oe-tol {r['oe_tol']:g}" if r.get("oe_tol") is not None else ""))
     what = ("SCG iterations of output error" if meth == "scg" else
             f"at most that many {meth} iterations of output error (run: "
             f"{', '.join(str(i) for x in r['oe_iterations_run'] for i in x)}; status "
@@ -236,6 +239,9 @@ def main(argv=None) -> int:
                     help="output-error SCG iterations (default 300 on the twin, 3000 with --speed)")
     ap.add_argument("--oe-method", default="scg", choices=("scg", "bfgs", "gauss-newton"),
                     help="output-error optimiser on the twin (default scg)")
+    ap.add_argument("--oe-tol", type=float, default=None,
+                    help="gauss-newton: the convergence test's relative change of det R (default "
+                    "NeuralOemConfig's 1e-4; smaller runs on toward the limit)")
     ap.add_argument("--ay", default="cg", choices=("cg", "sensor"),
                     help="the neural OE's lateral specific force at the CG (default) or at the "
                     "accelerometer (the OEM column beside it fits the accelerometer's)")
@@ -256,7 +262,7 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
         res = run_twin(a.draws, a.seeds, a.iterations, a.oe_iterations or 300, log=err,
-                       oe_method=a.oe_method, ay=a.ay)
+                       oe_method=a.oe_method, ay=a.ay, oe_tol=a.oe_tol)
         md = markdown_twin(res)
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if a.output:

@@ -344,3 +344,18 @@ def test_cli_names_the_missing_channels(tmp_path, twin):
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and "phi" in lines[0] and "ay" in lines[0], r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_cli_oe_tol_only_with_gauss_newton(tmp_path, twin, capsys):
+    """--oe-tol is the Gauss-Newton convergence test's: with another method, or not positive, one
+    line naming the option, exit 2, before any training or output."""
+    from aeroderiv_jax.cli import main
+    from aeroderiv_jax.flight import write_csv
+
+    path = tmp_path / "flight.csv"
+    write_csv(path, twin, sidecar=True)
+    for extra in (["--oe-tol", "1e-6"], ["--oe-method", "gauss-newton", "--oe-tol", "-1"]):
+        assert main(["fit", str(path), "--by", "output-error", *extra, "-o", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--oe-tol" in err[0] and "gauss-newton" in err[0], err
+        assert not (tmp_path / "o").exists()

@@ -63,8 +63,12 @@ def register(sub):
                    "'aeroderiv data attas' or 'aeroderiv simulate')")
     p.add_argument("--oe-iterations", type=int, default=3000,
                    help="--by output-error: output-error iterations (default 3000)")
-    p.add_argument("--oe-method", choices=("scg", "bfgs"), default="scg",
-                   help="--by output-error: optimiser (default scg)")
+    p.add_argument("--oe-method", choices=("scg", "bfgs", "gauss-newton"), default="scg",
+                   help="--by output-error: optimiser (default scg; gauss-newton: the output-error "
+                   "method's relaxation with Levenberg-Marquardt damping, exact sensitivities)")
+    p.add_argument("--oe-tol", type=float, default=None,
+                   help="--by output-error --oe-method gauss-newton: stop when det R changes by less "
+                   "than this, relatively (default 1e-4)")
     p.add_argument("--ay", choices=("cg", "sensor"), default="cg",
                    help="--by output-error: the lateral specific force fitted at the CG (channel ay, "
                    "default) or where the accelerometer sits (channel ay_acc, with the network's "
@@ -252,7 +256,10 @@ def run_output_error(args) -> int:
     data = lateral_6dof_data(flight, aircraft, segments=segments, ay=args.ay)
     config = FitConfig(inputs=inputs, outputs=outputs, arch=args.arch, method=args.method,
                        iterations=args.iterations, seeds=args.seeds, seed=args.seed, hvp=args.hvp)
+    if args.oe_tol is not None and (args.oe_method != "gauss-newton" or not args.oe_tol > 0):
+        raise AeroderivError(f"--oe-tol {args.oe_tol}: a positive number, with --oe-method gauss-newton")
     oe_config = NeuralOemConfig(method=args.oe_method, iterations=args.oe_iterations, x0=args.x0,
+                                **({} if args.oe_tol is None else {"tol": args.oe_tol}),
                                 ay=args.ay)
     out = prepare_output_dir(args.output, force=args.force)
     n = sum(z.shape[0] for z in data.z)
