@@ -48,6 +48,7 @@ from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
 from ..derivs._checks import batch_ndim
 from ..nn import Model
+from ..oem._lateral6 import AY_FORMS
 from ..oem._model import OemData, check_data
 from ..sim._eom import G0
 from ..train import Status, status_message, status_ok
@@ -103,8 +104,8 @@ class NeuralOemConfig:
             raise AeroderivError(f"output error: iterations={it!r}: expected an integer >= 0")
         if self.x0 not in _X0:
             raise AeroderivError(f"output error: x0={self.x0!r}: expected 'estimate' or 'data'")
-        if self.ay not in ("cg", "sensor"):
-            raise AeroderivError(f"output error: ay={self.ay!r}: expected 'cg' or 'sensor'")
+        if self.ay not in AY_FORMS:
+            raise AeroderivError(f"output error: ay={self.ay!r}: expected one of {', '.join(map(repr, AY_FORMS))}")
         if self.inputs not in ("linear", "hold"):
             raise AeroderivError(f"output error: inputs={self.inputs!r}: expected 'linear' or 'hold'")
         if self.chunk is not None and (not isinstance(self.chunk, (int, np.integer)) or self.chunk < 1):

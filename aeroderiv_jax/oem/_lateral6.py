@@ -58,6 +58,8 @@ LATERAL_6DOF_INPUTS = ("da", "dr", "V", "alpha", "theta", "q", "qbar", "ax", "az
 LATERAL_6DOF_OUTPUTS = ("beta", "p", "r", "phi", "ay")
 _BIASES = tuple(f"by_{n}" for n in LATERAL_6DOF_OUTPUTS)
 _AY = {"cg": "ay", "sensor": "ay_acc"}
+#: Where lateral_6dof's fifth output sits: at the CG or where the accelerometer is.
+AY_FORMS = tuple(_AY)
 
 
 def _ay_channel(ay: str, where: str) -> str:
@@ -125,14 +127,11 @@ def lateral_equations(ac: Aircraft, g: float, coefs, ay: str = "cg"):
     def output(x, u, th):
         if ay_at_sensor:  # the aerodynamic model evaluated once for CY, pdot and rdot
             xdot, CY = dynamics(x, u, th)
-            pdot, rdot = xdot[1], xdot[2]
-        else:
-            CY = coefs(x, u, th)[0]
-        ay = u[6] * S * CY / m
-        if ay_at_sensor:
-            p, r, q = x[1], x[2], u[5]
-            ay = (ay + rdot * xa - pdot * za + q * (p * xa + q * ya + r * za)
+            p, r, q, pdot, rdot = x[1], x[2], u[5], xdot[1], xdot[2]
+            ay = (u[6] * S * CY / m + rdot * xa - pdot * za + q * (p * xa + q * ya + r * za)
                   - ya * (p * p + q * q + r * r))
+        else:
+            ay = u[6] * S * coefs(x, u, th)[0] / m
         return jnp.stack([x[0] + bias(th, "by_beta"), x[1] + bias(th, "by_p"),
                           x[2] + bias(th, "by_r"), x[3] + bias(th, "by_phi"),
                           ay + bias(th, "by_ay")])
