@@ -104,7 +104,11 @@ def test_top_level_names():
                                   "train_output_error", "NeuralOemConfig", "NeuralOemResult",
                                   "fit_output_error", "NeuralOemFit", "neural_oem_tables",
                                   "neural_oem_hessians", "segment_regressors", "NETWORK_INPUTS",
-                                  "NETWORK_OUTPUTS", "NEURAL_OEM_METHODS"]),
+                                  "NETWORK_OUTPUTS", "NEURAL_OEM_METHODS",
+                                  "neural_hfb320_longitudinal", "hfb320_coefficients",
+                                  "fit_hfb320_output_error", "LONGITUDINAL_INPUTS",
+                                  "LONGITUDINAL_OUTPUTS", "LONGITUDINAL_KEYS",
+                                  "NEURAL_OEM_EQUATIONS"]),
 ])
 def test_package_names(mod, names):
     m = importlib.import_module(mod)
@@ -120,6 +124,8 @@ def test_neural_oem_names_exactly():
         "NeuralOemResult", "fit_output_error", "neural_lateral_6dof", "neural_oem_hessians",
         "neural_oem_tables", "output_error_cost", "segment_regressors", "simulate_all",
         "train_output_error",
+        "LONGITUDINAL_INPUTS", "LONGITUDINAL_KEYS", "LONGITUDINAL_OUTPUTS", "NEURAL_OEM_EQUATIONS",
+        "fit_hfb320_output_error", "hfb320_coefficients", "neural_hfb320_longitudinal",
     }
     assert all(hasattr(NO, n) for n in NO.__all__)
     for n in NO.__all__:

@@ -1,6 +1,7 @@
 """The output-error cost of the hybrid model over all segments, and the simulation it rests on.
 
-For segments i = 1..n with measured outputs z_k (beta, p, r, phi, ay) and the model outputs
+For segments i = 1..n with measured outputs z_k (beta, p, r, phi, ay in the lateral equations;
+V, alpha, theta, q, qdot, ax, az in the HFB-320's) and the model outputs
 y_k(w, x0_i) of :func:`aeroderiv_jax.oem.simulate_segment` (the project's RK4, inputs linear
 over a step as the OEM), the residuals v_k = z_k - y_k over all N samples give
 
@@ -15,7 +16,7 @@ relaxation cost (1/2N) sum_k v_k^T R^-1 v_k with R held at R(w) (the derivative 
 through R is R^-1 dR, which is that cost's derivative at fixed R): a gradient method on J
 re-estimates R at every evaluation, the limit of relaxation, and has the same minimum.
 
-Parameters ``{"w": network weights, "dx0": (segments, 4)}``: each segment's initial state is
+Parameters ``{"w": network weights, "dx0": (segments, states)}``: each segment's initial state is
 x0_i = x0_data_i + dx0_i * s, with s the standard deviation of each measured state over all
 samples (so that the initial states and the weights are of one scale for the optimiser);
 without "dx0" the initial states are the data's (each segment's first measured sample).

@@ -1,5 +1,7 @@
 """The whole job on a flight: start from the paper's fit on the coefficients, train by output
-error, read the derivatives off.
+error, read the derivatives off (the lateral equations: :func:`fit_output_error`; the HFB-320
+longitudinal ones, steps 1-3 alike on the record's coefficients of
+:func:`~aeroderiv_jax.neural_oem.hfb320_coefficients`: :func:`fit_hfb320_output_error`).
 
 1. :func:`aeroderiv_jax.fitting.fit_flight` on the coefficient flight (CY, Cl, Cn against beta,
    pstar, rstar, da, dr: the paper's way, one call, ``fit_config.seeds`` seeds vmapped): the
@@ -19,11 +21,13 @@ import dataclasses
 from ..aircraft import ATTAS, Aircraft
 from ..fitting import FitConfig, fit_flight
 from ..oem._lateral6 import lateral_6dof_data
+from ..oem._model import OemData
 from ._derivs import neural_oem_tables
-from ._model import NETWORK_INPUTS, NETWORK_OUTPUTS
+from ._equations import EQUATIONS
+from ._longitudinal import _check_layout, hfb320_coefficients
 from ._train import NeuralOemConfig, NeuralOemResult, train_output_error
 
-__all__ = ["NeuralOemFit", "fit_output_error"]
+__all__ = ["NeuralOemFit", "fit_output_error", "fit_hfb320_output_error"]
 
 
 @dataclasses.dataclass
@@ -48,12 +52,36 @@ def fit_output_error(coefficients, flight=None, aircraft: Aircraft = ATTAS, *,
     flight) restricted to ``segments`` (indices; None: all); the module docstring's steps.
     ``fit_config`` (default :class:`~aeroderiv_jax.fitting.FitConfig` with the paper's
     channels) is the start's; its ``inputs``/``outputs`` must be the network's."""
-    fc = fit_config or FitConfig()
-    fc = fc.replace(inputs=NETWORK_INPUTS, outputs=NETWORK_OUTPUTS)
     flight = coefficients if flight is None else flight
     data = lateral_6dof_data(flight, aircraft, segments=segments, ay=config.ay)  # fails early on bad channels
+    return _fit_and_train("lateral_6dof", coefficients, data, aircraft, fit_config, config,
+                          segments, progress)
+
+
+def _fit_and_train(equations: str, coefficients, data, aircraft, fit_config, config, segments,
+                   progress) -> NeuralOemFit:
+    """Steps 1-3 of the module docstring in ``equations`` (checked data in hand)."""
+    eq = EQUATIONS[equations]
+    fc = (fit_config or FitConfig()).replace(inputs=eq.inputs, outputs=eq.outputs)
     start = fit_flight(coefficients, fc, progress=progress)
-    res = train_output_error(start.model, data, aircraft, config, progress=progress)
+    res = train_output_error(start.model, data, aircraft, config, progress=progress,
+                             equations=equations)
     tables = neural_oem_tables(res)
     tables["PDM_start"] = neural_oem_tables(res, model=res.start)["PDM"]
     return NeuralOemFit(start, res, tables, None if segments is None else list(segments))
+
+
+def fit_hfb320_output_error(data: OemData, *, coefficients=None,
+                            fit_config: FitConfig | None = None,
+                            config: NeuralOemConfig = NeuralOemConfig(),
+                            progress: bool = False) -> NeuralOemFit:
+    """The module docstring's steps in the HFB-320 longitudinal equations: the network (vhat,
+    alpha, qhat, de) -> (CD, CL, Cm) fitted on ``coefficients`` (default
+    :func:`~aeroderiv_jax.neural_oem.hfb320_coefficients` of ``data``: the paper's way, from
+    the measured channels), then trained by output error on ``data``
+    (:func:`aeroderiv_jax.oem.tc04_data`'s layout; x0 per ``config.x0``), then its derivatives
+    with TC04's keys. ``fit_config``'s ``inputs``/``outputs`` are replaced by the network's."""
+    _check_layout(data, "fit_hfb320_output_error")
+    coef = hfb320_coefficients(data) if coefficients is None else coefficients
+    return _fit_and_train("hfb320_longitudinal", coef, data, ATTAS, fit_config, config, None,
+                          progress)

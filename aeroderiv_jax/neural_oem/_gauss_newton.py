@@ -17,7 +17,7 @@ from .._compile import signature
 from ..nn import Model
 from ..train import Status
 from ._cost import initial_states, output_error_cost, residual_covariance, simulate_all
-from ._model import neural_lateral_6dof
+from ._equations import equations_of
 from ._train import _CACHE, NeuralOemConfig, NeuralOemResult, _memory
 
 
@@ -122,9 +122,9 @@ def _gn_seed(flat, lin, cost, config: NeuralOemConfig, args, seed: int, callback
 
 
 def _train_gauss_newton(start, data, aircraft, config, g, params, args, template, progress,
-                        callback, t_wall) -> NeuralOemResult:
+                        callback, t_wall, equations=None) -> NeuralOemResult:
     # forward mode needs no jax.checkpoint: the tangents travel with the primal, nothing is stored
-    model = neural_lateral_6dof(aircraft, g=g, checkpoint=False, ay=config.ay)
+    model = equations_of(start, equations).model(aircraft, g, False, config.ay)
     n_seeds = params["w"][0].shape[0]
     one = jax.tree_util.tree_map(lambda a: a[0], params)
     key = ("neural_oem_gn", config.inputs, config.diagonal_R, model.state, model.output,

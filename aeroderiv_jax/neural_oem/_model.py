@@ -29,13 +29,13 @@ import jax.numpy as jnp
 
 from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
-from ..nn import Model, predict
+from ..nn import predict
 from ..oem._lateral6 import (LATERAL_6DOF_INPUTS, LATERAL_6DOF_STATES, lateral_6dof_outputs,
                              lateral_equations, rate_regressors)
 from ..oem._model import OemModel
 from ..sim._eom import G0
 
-__all__ = ["neural_lateral_6dof", "NETWORK_INPUTS", "NETWORK_OUTPUTS", "check_network"]
+__all__ = ["neural_lateral_6dof", "NETWORK_INPUTS", "NETWORK_OUTPUTS"]
 
 #: The network's inputs and outputs, in the order of the coefficient fit (``aeroderiv fit``'s
 #: default channels).
@@ -58,17 +58,6 @@ def _functions(ac: Aircraft, g: float, checkpoint: bool, ay: str):
         # recomputed in the backward pass instead of stored: only the stage's (x, u) are kept
         state = jax.checkpoint(state)
     return state, output
-
-
-def check_network(net: Model) -> None:
-    """The network maps (beta, p*, r*, da, dr) to (CY, Cl, Cn): one line naming what differs."""
-    if not isinstance(net, Model):
-        raise AeroderivError(f"neural_oem: expected an nn.Model, got {type(net).__name__}")
-    if tuple(net.inputs) != NETWORK_INPUTS or tuple(net.outputs) != NETWORK_OUTPUTS:
-        raise AeroderivError(
-            f"neural_oem: the network maps {', '.join(net.inputs) or '?'} -> "
-            f"{', '.join(net.outputs) or '?'}; the lateral equations need "
-            f"{', '.join(NETWORK_INPUTS)} -> {', '.join(NETWORK_OUTPUTS)}")
 
 
 def neural_lateral_6dof(aircraft: Aircraft = ATTAS, *, g: float = G0,

@@ -54,7 +54,7 @@ from ..sim._eom import G0
 from ..train import Status, status_message, status_ok
 from ..train._loop import RUNNING, compile_programs, drive_chunks, final_status, member_programs
 from ._cost import initial_states, output_error_cost, residual_covariance, simulate_all
-from ._model import check_network, neural_lateral_6dof
+from ._equations import equations_of
 
 __all__ = ["NeuralOemConfig", "NeuralOemResult", "train_output_error", "NEURAL_OEM_METHODS"]
 
@@ -69,7 +69,8 @@ class NeuralOemConfig:
     """How the network is trained by output error.
 
     method: "scg", "bfgs" or "gauss-newton" (module docstring); iterations: the limit; x0: "estimate" (each segment's initial
-    state a parameter, started at its first measured sample) or "data" (held there);
+    state a parameter, started at the data's x0: its first measured sample, or TC04's fixed x0
+    in :func:`aeroderiv_jax.oem.tc04_data`) or "data" (held there);
     diagonal_R: R's diagonal only (as ``oem``); inputs: "linear" or "hold" over an RK4 step
     (:mod:`aeroderiv_jax.oem._simulate`); checkpoint: ``jax.checkpoint`` around the state
     equations (default; measured on the Ail+Rud records: 3.6 times less temporary memory and a
@@ -79,7 +80,7 @@ class NeuralOemConfig:
     lm_lambda, the first damping; lm_steps, the trials (damping x 10 each) per iteration.
     ay: the lateral specific force fitted at the CG ("cg", data channel ``ay``) or where the
     accelerometer sits ("sensor", ``ay_acc``: nothing differentiated;
-    :func:`~aeroderiv_jax.neural_oem.neural_lateral_6dof`).
+    :func:`~aeroderiv_jax.neural_oem.neural_lateral_6dof`); the lateral equations only.
     """
 
     method: str = "scg"
@@ -219,9 +220,9 @@ def _memory(executable) -> dict:
     return out
 
 
-def _problem(start: Model, data: OemData, aircraft, config, g):
-    check_network(start)
-    model = neural_lateral_6dof(aircraft, g=g, checkpoint=config.checkpoint, ay=config.ay)
+def _problem(start: Model, data: OemData, aircraft, config, g, equations=None):
+    eq = equations_of(start, equations)
+    model = eq.model(aircraft, g, config.checkpoint, config.ay)
     check_data(model, data)
     nb = batch_ndim(start)
     if nb > 1:
@@ -253,11 +254,18 @@ def train_output_error(
     g: float = G0,
     progress: bool = False,
     callback=None,
+    equations: str | None = None,
 ) -> NeuralOemResult:
-    """Train ``start`` (an :class:`~aeroderiv_jax.nn.Model` of (beta, pstar, rstar, da, dr) ->
-    (CY, Cl, Cn), weights with or without a leading seed axis: e.g. ``fit_flight(...).model``)
-    inside :func:`~aeroderiv_jax.neural_oem.neural_lateral_6dof` on ``data``
-    (:func:`aeroderiv_jax.oem.lateral_6dof_data`) by output error (module docstring).
+    """Train ``start`` (an :class:`~aeroderiv_jax.nn.Model`, weights with or without a leading
+    seed axis: e.g. ``fit_flight(...).model``) by output error (module docstring) inside the
+    equations its outputs name: (beta, pstar, rstar, da, dr) -> (CY, Cl, Cn) in
+    :func:`~aeroderiv_jax.neural_oem.neural_lateral_6dof` on ``data`` from
+    :func:`aeroderiv_jax.oem.lateral_6dof_data`, or (vhat, alpha, qhat, de) -> (CD, CL, Cm) in
+    :func:`~aeroderiv_jax.neural_oem.neural_hfb320_longitudinal` on ``data`` from
+    :func:`aeroderiv_jax.oem.tc04_data` (``aircraft``, ``g`` and ``config.ay`` are the lateral
+    equations' only; the HFB-320's constants are its own). ``equations``: None (chosen by the
+    network's outputs) or one of :data:`~aeroderiv_jax.neural_oem.NEURAL_OEM_EQUATIONS`, checked
+    against the network.
 
     ``callback(iteration, cost (seeds,), status (seeds,))`` after every chunk; ``progress``: a
     bar (a plain line without a terminal). Bad input (shapes, channels, non-finite data) raises
@@ -267,12 +275,12 @@ def train_output_error(
     t_wall = time.perf_counter()
     if not isinstance(config, NeuralOemConfig):
         raise AeroderivError(f"output error: config must be a NeuralOemConfig, got {type(config).__name__}")
-    model, template, params, args, nb = _problem(start, data, aircraft, config, g)
+    model, template, params, args, nb = _problem(start, data, aircraft, config, g, equations)
     if config.method == "gauss-newton":
         from ._gauss_newton import _train_gauss_newton
 
         return _train_gauss_newton(start, data, aircraft, config, g, params, args, template,
-                                   progress, callback, t_wall)
+                                   progress, callback, t_wall, equations)
     key = ("neural_oem", config.method, config.iterations, config.inputs, config.diagonal_R,
            config.gtol, model.state, model.output, template.inputs, template.outputs,
            template.gain, template.layout, float(data.dt), signature((params, args)))

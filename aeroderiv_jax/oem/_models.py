@@ -10,7 +10,8 @@ import jax.numpy as jnp
 
 from ._model import OemModel
 
-__all__ = ["lateral", "lateral_pr", "short_period", "hfb320_longitudinal"]
+__all__ = ["lateral", "lateral_pr", "short_period", "hfb320_longitudinal", "hfb320_equations",
+           "hfb320_regressors", "HFB320"]
 
 _LAT = ("L_p", "L_r", "L_da", "L_dr", "L_beta", "N_p", "N_r", "N_da", "N_dr", "N_beta",
         "Y_p", "Y_r", "Y_da", "Y_dr", "Y_beta")
@@ -113,6 +114,14 @@ HFB320 = dict(rho=0.792, S_m=4.0280e-3, Sc_Iy=8.0027e-4, F_m=-7.0153e-6, V0=104.
               sigma_T=0.0524, cbar=1.215, g=9.80665)
 
 
+def hfb320_regressors(x, u):
+    """(vhat, alpha, qhat, de) of one sample of the HFB-320 model: vhat = V/V0, qhat = q cbar/V0
+    (TC04's normalisation, with the reference speed V0 of ``HFB320``, not the q cbar/(2V) of the
+    channel qstar): the variables TC04's derivatives are taken with respect to."""
+    c = HFB320
+    return x[0] / c["V0"], x[1], x[3] * c["cbar"] / c["V0"], u[0]
+
+
 def _hfb_coeffs(x, u, th):
     V, alpha, q, de = x[0], x[1], x[3], u[0]
     c = HFB320
@@ -123,34 +132,53 @@ def _hfb_coeffs(x, u, th):
     return CD, CL, Cm
 
 
-def _hfb_state(x, u, th):
-    V, alpha, theta, q, F = x[0], x[1], x[2], x[3], u[1]
+def hfb320_equations(coefs):
+    """The state and output equations of :func:`hfb320_longitudinal` with the aerodynamic model
+    ``coefs(x, u, theta) -> (CD, CL, Cm)`` (x: V, alpha, theta, q; u: de, thrust).
+
+    Returns ``(state, output)`` for an :class:`OemModel`; ``theta`` is whatever ``coefs`` reads
+    (TC04's linear derivatives here, a network in :mod:`aeroderiv_jax.neural_oem`). The output
+    evaluates the aerodynamic model and the state equations once (qdot is the pitch equation).
+    """
     c = HFB320
-    CD, CL, Cm = _hfb_coeffs(x, u, th)
-    qbar = 0.5 * c["rho"] * V**2
-    sa = alpha + c["sigma_T"]
-    return jnp.stack([
-        -c["S_m"] * qbar * CD + F * jnp.cos(sa) / c["m"] + c["g"] * jnp.sin(alpha - theta),
-        (-c["S_m"] * qbar * CL / V - F * jnp.sin(sa) / (c["m"] * V) + q
-         + c["g"] * jnp.cos(alpha - theta) / V),
-        q,
-        c["Sc_Iy"] * qbar * Cm + c["F_m"] * F,
-    ])
+
+    def dynamics(x, u, th):
+        """(xdot, CD, CL, qbar): the state derivatives and what the outputs reuse."""
+        V, alpha, theta, q, F = x[0], x[1], x[2], x[3], u[1]
+        CD, CL, Cm = coefs(x, u, th)
+        qbar = 0.5 * c["rho"] * V**2
+        sa = alpha + c["sigma_T"]
+        xdot = jnp.stack([
+            -c["S_m"] * qbar * CD + F * jnp.cos(sa) / c["m"] + c["g"] * jnp.sin(alpha - theta),
+            (-c["S_m"] * qbar * CL / V - F * jnp.sin(sa) / (c["m"] * V) + q
+             + c["g"] * jnp.cos(alpha - theta) / V),
+            q,
+            c["Sc_Iy"] * qbar * Cm + c["F_m"] * F,
+        ])
+        return xdot, CD, CL, qbar
+
+    def state(x, u, th):
+        return dynamics(x, u, th)[0]
+
+    def output(x, u, th):
+        alpha, F = x[1], u[1]
+        xdot, CD, CL, qbar = dynamics(x, u, th)
+        CX = CL * jnp.sin(alpha) - CD * jnp.cos(alpha)
+        CZ = -CL * jnp.cos(alpha) - CD * jnp.sin(alpha)
+        return jnp.stack([
+            x[0], alpha, x[2], x[3], xdot[3],
+            qbar * c["S_m"] * CX + F * jnp.cos(c["sigma_T"]) / c["m"],
+            qbar * c["S_m"] * CZ - F * jnp.sin(c["sigma_T"]) / c["m"],
+        ])
+
+    return state, output
 
 
-def _hfb_output(x, u, th):
-    V, alpha, F = x[0], x[1], u[1]
-    c = HFB320
-    CD, CL, _ = _hfb_coeffs(x, u, th)
-    qbar = 0.5 * c["rho"] * V**2
-    CX = CL * jnp.sin(alpha) - CD * jnp.cos(alpha)
-    CZ = -CL * jnp.cos(alpha) - CD * jnp.sin(alpha)
-    qdot = _hfb_state(x, u, th)[3]
-    return jnp.stack([
-        V, alpha, x[2], x[3], qdot,
-        qbar * c["S_m"] * CX + F * jnp.cos(c["sigma_T"]) / c["m"],
-        qbar * c["S_m"] * CZ - F * jnp.sin(c["sigma_T"]) / c["m"],
-    ])
+_hfb_state, _hfb_output = hfb320_equations(_hfb_coeffs)
+#: The HFB-320 model's names (TC04): states, inputs, outputs.
+HFB320_STATES = ("V", "alpha", "theta", "q")
+HFB320_INPUTS = ("de", "thrust")
+HFB320_OUTPUTS = ("V", "alpha", "theta", "q", "qdot", "ax", "az")
 
 
 def hfb320_longitudinal() -> OemModel:
@@ -165,14 +193,15 @@ def hfb320_longitudinal() -> OemModel:
     thetadot = q, qdot = (S cbar/Iy) qbar Cm - 7.0153e-6 F;
     ax = qbar (S/m) (CL sin alpha - CD cos alpha) + F cos(sigma_T)/m,
     az = qbar (S/m) (-CL cos alpha - CD sin alpha) - F sin(sigma_T)/m. Constants: ``HFB320``.
-    x0 = (106.023, 0.111685, 0.104887, -3.32659e-3), fixed.
+    x0 = (106.023, 0.111685, 0.104887, -3.32659e-3), fixed. The equations are
+    :func:`hfb320_equations` with these linear coefficients (the network's in
+    :func:`aeroderiv_jax.neural_oem.neural_hfb320_longitudinal`).
     """
     names = ("CD_0", "CD_V", "CD_alpha", "CL_0", "CL_V", "CL_alpha", "Cm_0", "Cm_V",
              "Cm_alpha", "Cm_q", "Cm_de")
     values = (5.67516e-3, 7.72612e-3, 0.674256, -0.318267, 0.260317, 5.37576, 4.98218e-2,
               1.89182e-2, -0.498586, -25.8439, -0.990687)
-    return OemModel("hfb320_longitudinal", states=("V", "alpha", "theta", "q"),
-                    inputs=("de", "thrust"),
-                    outputs=("V", "alpha", "theta", "q", "qdot", "ax", "az"),
+    return OemModel("hfb320_longitudinal", states=HFB320_STATES, inputs=HFB320_INPUTS,
+                    outputs=HFB320_OUTPUTS,
                     start=dict(zip(names, values)), state=_hfb_state, output=_hfb_output,
                     doc=hfb320_longitudinal.__doc__)
