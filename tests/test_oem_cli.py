@@ -194,3 +194,50 @@ def test_data_attas_csv_feeds_lateral_6dof(attas_path, tmp_path):
     assert s["estimates"]["CY_beta"] != doc["estimates"]["CY_beta"]
     err = _one_line(_run(csv, "--model", "lateral", "--ay", "sensor", cwd=tmp_path))
     assert "--ay" in err and "lateral_6dof" in err
+
+
+@pytest.mark.slow
+def test_neural_oe_beside_the_oem_on_hfb320(attas_path, tmp_path):
+    """--neural-oe: the table, oem.json and oem.md carry the network's PDM beside the OEM's
+    estimates, the same numbers as the library's fit_hfb320_output_error with the same settings
+    (in-process: the programs are the ones the command compiled), and bad combinations are one
+    line each."""
+    import numpy as np
+
+    from aeroderiv_jax import oem as O
+    from aeroderiv_jax.fitting import FitConfig
+    from aeroderiv_jax.neural_oem import NeuralOemConfig, fit_hfb320_output_error
+
+    rec = attas_path / "hfb320_1_10.asc"
+    out = tmp_path / "out.json"
+    p = _run(rec, "--model", "hfb320_longitudinal", "--neural-oe", 3, "--neural-start-iterations",
+             60, "--json", out, "-o", tmp_path / "report", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    n = doc["neural_oe"]
+    assert set(n["estimates"]) == set(doc["estimates"]) == set(O.hfb320_longitudinal().params)
+    assert n["method"] == "gauss-newton" and n["iterations"] == 3 and n["ok"]
+    assert n["cost"] < n["start_cost"]
+    assert n["oem_cost"] == pytest.approx(0.5 * np.log(doc["det_R"]), rel=1e-12)
+    assert set(n["other_derivatives"]) == {"CD_q", "CD_de", "CL_q", "CL_de"}
+    lib = fit_hfb320_output_error(
+        O.tc04_data(rec), fit_config=FitConfig(arch="paper", seeds=1, iterations=60),
+        config=NeuralOemConfig(method="gauss-newton", iterations=3, x0="data", tol=1e-6))
+    for k, v in n["estimates"].items():
+        assert v == pytest.approx(lib.tables["PDM"][k]["avg"], rel=1e-9, abs=1e-12), k
+        assert n["start_estimates"][k] == pytest.approx(lib.tables["PDM_start"][k]["avg"],
+                                                        rel=1e-9, abs=1e-12), k
+        assert n["minus_oem_pct"][k] == pytest.approx(100 * (v / doc["estimates"][k] - 1), rel=1e-12)
+    assert n["cost"] == pytest.approx(float(lib.result.cost[0]), rel=1e-9)
+    assert "| Cm_de |" in p.stdout and "neural OE" in p.stdout
+    md = (tmp_path / "report" / "oem.md").read_text()
+    assert "## Neural output error" in md and "| CL_alpha |" in md.split("## Neural")[1]
+    assert json.loads((tmp_path / "report" / "oem.json").read_text())["neural_oe"] == n
+    for args, words in (
+            (("--model", "lateral", "--neural-oe", 3), ("--neural-oe", "lateral", "fit --by output-error")),
+            (("--model", "hfb320_longitudinal", "--neural-oe", 0), ("--neural-oe 0", ">= 1")),
+            (("--model", "hfb320_longitudinal", "--neural-oe-method", "scg"), ("--neural-oe-method", "only with")),
+            (("--model", "hfb320_longitudinal", "--neural-oe", 2, "--neural-start-iterations", 0),
+             ("--neural-start-iterations 0",))):
+        err = _one_line(_run(rec, *args, cwd=tmp_path))
+        assert all(w in err for w in words), err

@@ -5,6 +5,8 @@
                   [--json OUT] [-o DIR] [--force]
     aeroderiv oem u.csv --model unstable_short_period [--method plain|regression|decoupled|...|all]
     aeroderiv oem q1.csv [q2.csv ...] --model stall_kirchhoff | stall_kirchhoff_lag
+    aeroderiv oem hfb320_1_10.asc --model hfb320_longitudinal [--neural-oe N]
+                  [--neural-oe-method gauss-newton|scg|bfgs] [--neural-start-iterations K]
 
 Models and their data: ``lateral`` (TC01), ``lateral_pr`` (TC03), ``short_period`` (TC11) read
 ATTAS record files (.mat/.asc) through :func:`~aeroderiv_jax.oem.tc01_data` and the like,
@@ -20,7 +22,9 @@ prints the likelihood-ratio test between them. Every fit prints a verdict: its s
 quality (residuals against the noise level of the data) and the identified model's eigenvalues;
 a poor fit is not a success (exit code 1). Prints estimates, Cramer-Rao bounds, RSTD,
 correlations above 0.9 and det R of every iteration; ``--json`` writes them, ``-o DIR`` writes
-``oem.json``, ``oem.md`` and one measured-against-simulated figure per segment.
+``oem.json``, ``oem.md`` and one measured-against-simulated figure per segment. ``--neural-oe N``
+(``hfb320_longitudinal``): the paper's network trained N iterations by output error inside the
+same equations, its PDM beside the OEM's estimates (:mod:`._neural`).
 
 This module holds the parser and the run; the fits are :mod:`._fit` (models, their data, the
 options' parameters, the likelihood-ratio test of the stall models), the tables, documents and
@@ -35,6 +39,7 @@ from pathlib import Path
 from ..._errors import AeroderivError
 from .._eem import add_colored_arguments, colored_from_args
 from ._fit import MODEL_NAMES, _stall_lr, fit
+from ._neural import check_neural_args, neural_lines, run_neural
 from ._output import _figure, _markdown, _methods_table, _quality_doc, _table, document
 
 _HELP = "output-error estimates (Gauss-Newton on det R, exact sensitivities, Cramer-Rao bounds)"
@@ -66,6 +71,15 @@ def register(subparsers) -> None:
     p.add_argument("--method", default=None, metavar="METHOD",
                    help="unstable_short_period only: plain (default), regression, decoupled, "
                    "decoupled_full, stabilized, eigen_shift, or all (one table)")
+    p.add_argument("--neural-oe", type=int, default=None, metavar="N",
+                   help="hfb320_longitudinal only: also train the paper's network inside the same "
+                   "equations by N iterations of output error (started from its fit on the "
+                   "record's coefficients) and print its PDM beside the OEM's estimates")
+    p.add_argument("--neural-oe-method", default=None, choices=("gauss-newton", "scg", "bfgs"),
+                   help="--neural-oe: the optimiser (default gauss-newton)")
+    p.add_argument("--neural-start-iterations", type=int, default=None, metavar="K",
+                   help="--neural-oe: SCG iterations of the start network's coefficient fit "
+                   "(default 1000)")
     p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     p.add_argument("-o", "--output", metavar="DIR", help="write oem.json, oem.md and figures")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -124,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.input_noise and (args.model == "stall_kirchhoff_lag" or getattr(args, "method", None) == "all"):
         raise AeroderivError("--input-noise: not with --model stall_kirchhoff_lag or --method all "
                              "(several fits in one table)")
+    check_neural_args(args)
     if args.model == "unstable_short_period" and getattr(args, "method", None) == "all":
         for p in paths:
             if not p.is_file():
@@ -152,6 +167,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {a} / {b}: {r:+.3f}")
     print(res.verdict)
     doc = document(res, model, data, paths, args)
+    if args.neural_oe is not None:
+        doc["neural_oe"] = run_neural(args, res, data)
     if lr is not None:
         print(f"likelihood-ratio test, stall_kirchhoff (det R {r0.det_R:.6e}, "
               f"{r0.iterations} iterations) against stall_kirchhoff_lag: LR = "
@@ -165,8 +182,14 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         out = prepare_output_dir(args.output, force=args.force)
         atomic_write_json(out / "oem.json", doc)
-        atomic_write_text(out / "oem.md", _markdown(doc))
+        md = _markdown(doc)
+        if "neural_oe" in doc:
+            md += "\n## Neural output error\n\n" + "\n".join(
+                neural_lines(doc["neural_oe"], doc["estimates"], doc["std_errors"])) + "\n"
+        atomic_write_text(out / "oem.md", md)
         for i in range(len(data.z)):
             atomic_savefig(_figure(res, model, data, i), out / f"segment_{i}.png")
         print(f"wrote {out}")
-    return 1 if res.status.name in ("DIVERGED", "NONFINITE") or res.fit_quality == "poor" else 0
+    neural_failed = not doc.get("neural_oe", {}).get("ok", True)
+    return 1 if (res.status.name in ("DIVERGED", "NONFINITE") or res.fit_quality == "poor"
+                 or neural_failed) else 0
