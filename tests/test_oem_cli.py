@@ -233,6 +233,7 @@ def test_neural_oe_beside_the_oem_on_hfb320(attas_path, tmp_path):
     md = (tmp_path / "report" / "oem.md").read_text()
     assert "## Neural output error" in md and "| CL_alpha |" in md.split("## Neural")[1]
     assert json.loads((tmp_path / "report" / "oem.json").read_text())["neural_oe"] == n
+    assert {f.name for f in (tmp_path / "report").iterdir()} == {"oem.json", "oem.md", "segment_0.png"}
     for args, words in (
             (("--model", "lateral", "--neural-oe", 3), ("--neural-oe", "lateral", "fit --by output-error")),
             (("--model", "hfb320_longitudinal", "--neural-oe", 0), ("--neural-oe 0", ">= 1")),

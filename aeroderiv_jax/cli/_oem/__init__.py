@@ -24,7 +24,8 @@ a poor fit is not a success (exit code 1). Prints estimates, Cramer-Rao bounds, 
 correlations above 0.9 and det R of every iteration; ``--json`` writes them, ``-o DIR`` writes
 ``oem.json``, ``oem.md`` and one measured-against-simulated figure per segment. ``--neural-oe N``
 (``hfb320_longitudinal``): the paper's network trained N iterations by output error inside the
-same equations, its PDM beside the OEM's estimates (:mod:`._neural`).
+same equations, its PDM beside the OEM's estimates and its simulated outputs in the figures
+(:mod:`._neural`).
 
 This module holds the parser and the run; the fits are :mod:`._fit` (models, their data, the
 options' parameters, the likelihood-ratio test of the stall models), the tables, documents and
@@ -167,8 +168,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {a} / {b}: {r:+.3f}")
     print(res.verdict)
     doc = document(res, model, data, paths, args)
+    neural_y = None
     if args.neural_oe is not None:
-        doc["neural_oe"] = run_neural(args, res, data)
+        doc["neural_oe"], neural_y = run_neural(args, res, data)
     if lr is not None:
         print(f"likelihood-ratio test, stall_kirchhoff (det R {r0.det_R:.6e}, "
               f"{r0.iterations} iterations) against stall_kirchhoff_lag: LR = "
@@ -188,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
                 neural_lines(doc["neural_oe"], doc["estimates"], doc["std_errors"])) + "\n"
         atomic_write_text(out / "oem.md", md)
         for i in range(len(data.z)):
-            atomic_savefig(_figure(res, model, data, i), out / f"segment_{i}.png")
+            atomic_savefig(_figure(res, model, data, i, neural_y), out / f"segment_{i}.png")
         print(f"wrote {out}")
     neural_failed = not doc.get("neural_oe", {}).get("ok", True)
     return 1 if (res.status.name in ("DIVERGED", "NONFINITE") or res.fit_quality == "poor"

@@ -41,8 +41,9 @@ def check_neural_args(args) -> None:
                              "OEM's estimates only)")
 
 
-def run_neural(args, res, data) -> dict:
-    """The neural OE on ``data`` (the OEM's), printed beside ``res``; returns its document."""
+def run_neural(args, res, data) -> tuple[dict, tuple]:
+    """The neural OE on ``data`` (the OEM's), printed beside ``res``; returns its document and
+    its simulated outputs per segment (the first seed's)."""
     from ...fitting import FitConfig
     from ...neural_oem import NeuralOemConfig, fit_hfb320_output_error
 
@@ -71,7 +72,7 @@ def run_neural(args, res, data) -> dict:
     }
     for line in neural_lines(doc, res.estimates, res.crb):
         print(line)
-    return doc
+    return doc, tuple(y[0] for y in r.y)
 
 
 def neural_lines(doc: dict, estimates, crb) -> list[str]:

@@ -111,7 +111,9 @@ def _markdown(doc: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _figure(res, model, data, i):
+def _figure(res, model, data, i, neural=None):
+    """Measured against simulated outputs of segment ``i``; ``neural``: the neural output
+    error's simulated outputs per segment ((N_i, ny) each), drawn as a third line."""
     import numpy as np
     from matplotlib.figure import Figure
 
@@ -123,6 +125,8 @@ def _figure(res, model, data, i):
     for k, ax in enumerate(axes):
         ax.plot(t, z[:, k], lw=0.9, label="measured")
         ax.plot(t, y[:, k], lw=0.9, ls="--", label="model")
+        if neural is not None:
+            ax.plot(t, neural[i][:, k], lw=0.9, ls=":", label="neural OE")
         ax.set_ylabel(model.outputs[k])
     axes[0].legend(loc="upper right", fontsize=8)
     axes[0].set_title(f"{model.name}: segment {i}")
