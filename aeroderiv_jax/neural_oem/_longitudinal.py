@@ -121,13 +121,14 @@ def hfb320_coefficients(data: OemData, name: str = "hfb320 coefficients") -> Fli
     V, alpha, qdot, ax, az, F = z[:, 0], z[:, 1], z[:, 4], z[:, 5], z[:, 6], u[:, 1]
     if not np.all(V > 0):
         raise AeroderivError(f"{name}: V must be positive at every sample")
-    qs = 0.5 * c["rho"] * V**2 * c["S_m"]
+    qbar = 0.5 * c["rho"] * V**2
+    qs = qbar * c["S_m"]
     CX = (ax - F * np.cos(c["sigma_T"]) / c["m"]) / qs
     CZ = (az + F * np.sin(c["sigma_T"]) / c["m"]) / qs
     sa, ca = np.sin(alpha), np.cos(alpha)
     ch = dict(zip(LONGITUDINAL_INPUTS, X.T))
     ch.update(CD=-CX * ca - CZ * sa, CL=CX * sa - CZ * ca,
-              Cm=(qdot - c["F_m"] * F) / (0.5 * c["rho"] * V**2 * c["Sc_Iy"]))
+              Cm=(qdot - c["F_m"] * F) / (qbar * c["Sc_Iy"]))
     n = [z_.shape[0] for z_ in data.z]
     if data.t and len(data.t) == len(n):
         t = np.concatenate([np.asarray(a, float) for a in data.t])

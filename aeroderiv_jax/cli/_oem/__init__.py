@@ -40,7 +40,7 @@ from pathlib import Path
 from ..._errors import AeroderivError
 from .._eem import add_colored_arguments, colored_from_args
 from ._fit import MODEL_NAMES, _stall_lr, fit
-from ._neural import check_neural_args, neural_lines, run_neural
+from ._neural import check_neural_args, run_neural
 from ._output import _figure, _markdown, _methods_table, _quality_doc, _table, document
 
 _HELP = "output-error estimates (Gauss-Newton on det R, exact sensitivities, Cramer-Rao bounds)"
@@ -184,11 +184,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         out = prepare_output_dir(args.output, force=args.force)
         atomic_write_json(out / "oem.json", doc)
-        md = _markdown(doc)
-        if "neural_oe" in doc:
-            md += "\n## Neural output error\n\n" + "\n".join(
-                neural_lines(doc["neural_oe"], doc["estimates"], doc["std_errors"])) + "\n"
-        atomic_write_text(out / "oem.md", md)
+        atomic_write_text(out / "oem.md", _markdown(doc))
         for i in range(len(data.z)):
             atomic_savefig(_figure(res, model, data, i, neural_y), out / f"segment_{i}.png")
         print(f"wrote {out}")

@@ -49,8 +49,9 @@ def run_neural(args, res, data) -> tuple[dict, tuple]:
 
     method = args.neural_oe_method or "gauss-newton"
     fc = FitConfig(arch="paper", seeds=1, iterations=args.neural_start_iterations or 1000)
-    oc = NeuralOemConfig(method=method, iterations=int(args.neural_oe), x0="data",
-                         tol=1e-6 if method == "gauss-newton" else NeuralOemConfig().tol)
+    # tol: Gauss-Newton's det R test, tighter than the default so that the network runs on (the
+    # other methods do not read it)
+    oc = NeuralOemConfig(method=method, iterations=int(args.neural_oe), x0="data", tol=1e-6)
     print(f"neural output error: the paper's network fitted on the record's coefficients "
           f"({fc.iterations} SCG iterations), then {oc.iterations} {method} iterations inside "
           f"the {res.model} equations")
@@ -84,10 +85,10 @@ def neural_lines(doc: dict, estimates, crb) -> list[str]:
              "| derivative | OEM | CRB | neural OE (PDM) | RSTD % | neural - OEM % | start network |",
              "|---|---:|---:|---:|---:|---:|---:|"]
     for k, v in doc["estimates"].items():
-        rstd = doc["rstd_pct"][k]
-        bound = crb.get(k)
-        lines.append(f"| {k} | {estimates[k]:.6g} | {'fixed' if bound is None else format(bound, '.3g')} | {v:.6g} | "
-                     f"{'-' if rstd is None else format(rstd, '.2f')} | "
+        rstd, bound = doc["rstd_pct"][k], crb.get(k)
+        bound = "fixed" if bound is None else format(bound, ".3g")
+        rstd = "-" if rstd is None else format(rstd, ".2f")
+        lines.append(f"| {k} | {estimates[k]:.6g} | {bound} | {v:.6g} | {rstd} | "
                      f"{doc['minus_oem_pct'][k]:+.2f} | {doc['start_estimates'][k]:.6g} |")
     if doc["other_derivatives"]:
         lines += ["", "derivatives of the network that the OEM's model has not: " + ", ".join(

@@ -108,6 +108,11 @@ def _markdown(doc: dict) -> str:
     if doc["correlations_above_0.9"]:
         lines += ["", "Correlations above 0.9: " + ", ".join(
             f"{a}/{b} {r:+.3f}" for a, b, r in doc["correlations_above_0.9"])]
+    if "neural_oe" in doc:  # --neural-oe: the network's PDM beside these estimates
+        from ._neural import neural_lines
+
+        lines += ["", "## Neural output error", ""]
+        lines += neural_lines(doc["neural_oe"], doc["estimates"], doc["std_errors"])
     return "\n".join(lines) + "\n"
 
 
