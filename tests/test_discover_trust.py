@@ -68,6 +68,19 @@ def cli_run(clean_sim, tmp_path_factory):
 # --- one standard error per estimate ----------------------------------------------------
 
 
+def _named(rep) -> str:
+    """The one term the run names: the hidden Cl_beta_alpha, or Cl_beta_de where the report
+    says first that alpha and de vary together on this flight. Which of the two wins is decided
+    by the last digits (measured: Cl_beta_de with XLA held to AVX, or at its optimisation level
+    0), so a test that asserts one of them would depend on the processor's rounding."""
+    names = [e["name"] for e in rep["effects"]]
+    assert len(names) == 1 and names[0] in (EFFECT, "Cl_beta_de"), names
+    if names[0] != EFFECT:
+        ch = [x for x in rep["cannot_tell_apart"] if x["kind"] == "channels"]
+        assert any(set(x["what"]) == {"alpha", "de"} for x in ch), rep["cannot_tell_apart"]
+    return names[0]
+
+
 _LINE = re.compile(r"\((?P<est>[-+0-9.e]+) \+- (?P<se>[0-9.e+-]+), t = (?P<t>[-+0-9.]+); "
                    r"(?P<cov>[^;]+); closes (?P<gap>[0-9.]+)% of the (?P<c>\w+) gap\)$")
 
@@ -75,8 +88,8 @@ _LINE = re.compile(r"\((?P<est>[-+0-9.e]+) \+- (?P<se>[0-9.e+-]+), t = (?P<t>[-+
 @pytest.mark.slow
 def test_one_standard_error_per_estimate_the_one_its_t_uses(cli_run):
     r, rep, md = cli_run
-    assert [e["name"] for e in rep["effects"]] == [EFFECT]
-    lines = [ln for ln in r.stdout.splitlines() if ln.startswith(f"  {EFFECT}:")]
+    name = _named(rep)
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith(f"  {name}:")]
     assert len(lines) == 1
     for e, ln in zip(rep["effects"], lines):
         s = e["statistic"]
@@ -92,7 +105,7 @@ def test_one_standard_error_per_estimate_the_one_its_t_uses(cli_run):
         assert abs(est / se - t) <= 0.006 * abs(t) + 0.05, (est, se, t)
         assert m["cov"] == e["covariance"]
         # report.md states the same numbers and the covariance
-        row = next(x for x in md.splitlines() if x.startswith(f"| {EFFECT} |"))
+        row = next(x for x in md.splitlines() if x.startswith(f"| {name} |"))
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[1]) / float(cells[2]) == pytest.approx(s["t"], rel=0.006)
         assert cells[4] == e["covariance"]
@@ -176,8 +189,9 @@ def test_break_numbers_agree_with_each_other_and_with_the_estimate(slope, change
 @pytest.mark.slow
 def test_the_sentence_states_the_reported_estimate(cli_run):
     _, rep, _ = cli_run
+    name = _named(rep)
     e = rep["effects"][0]
-    assert f"by {e['estimate']:+.4g} per unit alpha" in e["sentence"]
+    assert f"by {e['estimate']:+.4g} per unit {name.rsplit('_', 1)[1]}" in e["sentence"]
 
 
 # --- channels that barely move are no candidates ------------------------------------------
