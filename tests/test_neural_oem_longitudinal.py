@@ -194,3 +194,70 @@ def test_bad_input_is_one_clear_error(record):
         N.fit_hfb320_output_error(lat_data)
     with pytest.raises(AeroderivError, match="equations="):
         N.segment_regressors(record, equations="longitudinal")
+
+
+# --- the command line: aeroderiv fit --by output-error --outputs CD,CL,Cm -------------------
+
+
+@pytest.mark.slow
+def test_cli_fit_by_output_error_in_the_longitudinal_equations(attas_path, tmp_path):
+    """``aeroderiv data hfb320`` then ``aeroderiv fit --by output-error --outputs CD,CL,Cm``:
+    hfb320_data reads the CSV into tc04_data's layout (the same numbers; x0 the first sample),
+    the command writes fit's files with TC04's keys, and its PDM and cost are the library's
+    fit_hfb320_output_error with the same settings; bad combinations are one line each."""
+    import json
+
+    from _cli import run_cli
+
+    from aeroderiv_jax import load_model
+    from aeroderiv_jax.flight import read_csv
+
+    rec = attas_path / "hfb320_1_10.asc"
+    csv = tmp_path / "h.csv"
+    assert run_cli("data", "hfb320", rec, "-o", csv).returncode == 0
+    data, ref = O.hfb320_data(read_csv(csv)), O.tc04_data(rec)
+    assert len(data.z) == 1 and data.dt == pytest.approx(ref.dt, rel=1e-12)
+    np.testing.assert_array_equal(np.asarray(data.z[0]), np.asarray(ref.z[0]))
+    np.testing.assert_array_equal(np.asarray(data.u[0]), np.asarray(ref.u[0]))
+    np.testing.assert_array_equal(np.asarray(data.x0[0]), np.asarray(ref.z[0])[0, :4])
+
+    out = tmp_path / "oe"
+    settings = ("--arch", "paper", "--seeds", 1, "--iterations", 60, "--oe-method", "gauss-newton",
+                "--oe-iterations", 3, "--oe-tol", 1e-6, "--x0", "data")
+    r = run_cli("fit", csv, "--by", "output-error", "--outputs", "CD,CL,Cm", *settings, "-o", out)
+    assert r.returncode == 0, r.stderr
+    assert "HFB-320 longitudinal equations" in r.stdout
+    doc = json.loads((out / "derivatives.json").read_text())
+    keys = {f"{c}_{k}" for c in N.LONGITUDINAL_OUTPUTS for k in ("0",) + N.LONGITUDINAL_KEYS}
+    assert set(doc["PDM"]) == set(doc["PDM_coefficients"]) == set(doc["EEM"]) == keys
+    lib = N.fit_hfb320_output_error(
+        data, fit_config=FitConfig(arch="paper", seeds=1, iterations=60),
+        config=N.NeuralOemConfig(method="gauss-newton", iterations=3, x0="data", tol=1e-6))
+    for k in keys:
+        assert doc["PDM"][k]["avg"] == pytest.approx(lib.tables["PDM"][k]["avg"], rel=1e-9, abs=1e-12), k
+        assert doc["PDM_coefficients"][k]["avg"] == pytest.approx(lib.tables["PDM_start"][k]["avg"],
+                                                                  rel=1e-9, abs=1e-12), k
+    # the EEM column: least squares on the coefficients the start was fitted to (NumPy here)
+    coef = N.hfb320_coefficients(data)
+    A = np.column_stack([np.ones(coef.n_samples)] + [coef[c] for c in N.LONGITUDINAL_INPUTS])
+    for c in N.LONGITUDINAL_OUTPUTS:
+        th = np.linalg.lstsq(A, coef[c], rcond=None)[0]
+        for k, v in zip(("0",) + N.LONGITUDINAL_KEYS, th):
+            assert doc["EEM"][f"{c}_{k}"]["avg"] == pytest.approx(v, rel=1e-8, abs=1e-12), (c, k)
+    oe = json.loads((out / "train.json").read_text())["output_error"]
+    assert oe["outputs"] == list(O._models.HFB320_OUTPUTS)
+    assert oe["final_cost"][0] == pytest.approx(float(lib.result.cost[0]), rel=1e-9)
+    assert oe["final_cost"][0] < oe["start_cost"][0]
+    assert (out / "segment_0.png").is_file() and (out / "derivatives.md").is_file()
+    assert tuple(load_model(out / "model.npz").model.outputs) == N.LONGITUDINAL_OUTPUTS
+    for args, words in ((("--inputs", "beta,pstar,rstar,da,dr,alpha"), ("--inputs", "vhat,alpha,qhat,de")),
+                        (("--ay", "sensor"), ("--ay sensor", "lateral equations only")),
+                        (("--outputs", "CD,CL"), ("--outputs CD,CL,Cm",))):
+        base = dict(zip(("--outputs",), ("CD,CL,Cm",)))
+        argv = [a for kv in ({**base, **dict(zip(args[::2], args[1::2]))}).items() for a in kv]
+        e = run_cli("fit", csv, "--by", "output-error", *argv, "-o", tmp_path / "bad")
+        assert e.returncode == 2 and len(e.stderr.strip().splitlines()) == 1, e.stderr
+        assert all(w in e.stderr for w in words), e.stderr
+        assert not (tmp_path / "bad").exists()
+    lat = run_cli("fit", csv, "--by", "output-error", "-o", tmp_path / "bad")
+    assert lat.returncode == 2 and "no channel 'beta'" in lat.stderr and "h.csv" in lat.stderr, lat.stderr

@@ -9,7 +9,8 @@ coloured residuals and, given the inputs' noise levels, the bounds with that noi
 the estimates, :mod:`._input_noise`). Ready models and the data of
 FVSysID's test cases: :func:`lateral` / :func:`tc01_data`, :func:`lateral_pr` /
 :func:`tc03_data`, :func:`short_period` / :func:`tc11_data`, :func:`hfb320_longitudinal` /
-:func:`tc04_data`; the lateral-directional equations with Table 2's nondimensional
+:func:`tc04_data` (the record) or :func:`hfb320_data` (a FlightData of ``aeroderiv data
+hfb320``'s channels); the lateral-directional equations with Table 2's nondimensional
 derivatives for any aircraft, :func:`lateral_6dof` / :func:`lateral_6dof_data` (CG channels of a
 FlightData); Kirchhoff's stall model (TC27), :func:`stall_kirchhoff` (algebraic: no states) and
 :func:`stall_kirchhoff_lag` / :func:`stall_data`, :func:`likelihood_ratio`; FVSysID's unstable aircraft (TC06-10), :func:`unstable_short_period` /
@@ -23,6 +24,7 @@ from ._cases import HFB320_X0 as HFB320_X0
 from ._cases import tc01_data as tc01_data
 from ._cases import tc03_data as tc03_data
 from ._cases import tc04_data as tc04_data
+from ._cases import hfb320_data as hfb320_data
 from ._cases import tc11_data as tc11_data
 from ._input_noise import estimate_input_noise as estimate_input_noise
 from ._gn import OemResult as OemResult
@@ -59,7 +61,7 @@ from ._unstable import unstable_short_period as unstable_short_period
 __all__ = [
     "OemModel", "OemData", "OemResult", "oem", "oem_data", "output_sensitivities", "simulate_outputs",
     "simulate_segment", "lateral", "lateral_pr", "short_period", "hfb320_longitudinal",
-    "tc01_data", "tc03_data", "tc04_data", "tc11_data", "HFB320_X0",
+    "tc01_data", "tc03_data", "tc04_data", "tc11_data", "hfb320_data", "HFB320_X0",
     "lateral_6dof", "lateral_6dof_data", "estimate_input_noise",
     "decoupled", "eigen_shift_data", "eigen_shifted", "measured_states_as_inputs", "stabilized",
     "with_measured_states",

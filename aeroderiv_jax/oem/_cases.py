@@ -14,9 +14,9 @@ import numpy as np
 
 from .._errors import AeroderivError
 from ..flight import read_matrix
-from ._model import OemData, oem_data
+from ._model import OemData, check_finite_channels, oem_data, segments_data
 
-__all__ = ["tc01_data", "tc03_data", "tc11_data", "tc04_data", "HFB320_X0"]
+__all__ = ["tc01_data", "tc03_data", "tc11_data", "tc04_data", "hfb320_data", "HFB320_X0"]
 
 _D2R = np.pi / 180.0
 #: the HFB-320 case's fixed initial state (V, alpha, theta, q)
@@ -116,3 +116,25 @@ def tc04_data(path: str | os.PathLike) -> OemData:
     z = m[:, 4:11].copy()
     u = np.column_stack([_ch(m, 2), _ch(m, 4)])
     return oem_data(z, u, _dt(m, path), np.asarray(HFB320_X0), [m[:, 0]])
+
+
+#: hfb320_data's channels: outputs (TC04's order), then inputs
+_HFB320_OUTPUTS = ("V", "alpha", "theta", "q", "qdot", "ax", "az")
+_HFB320_INPUTS = ("de", "thrust")
+
+
+def hfb320_data(flight, *, segments=None) -> OemData:
+    """:func:`tc04_data`'s layout from a :class:`~aeroderiv_jax.flight.FlightData` with the
+    HFB-320's longitudinal channels in SI units (``aeroderiv data hfb320``'s CSV, read by
+    :func:`~aeroderiv_jax.flight.read_csv`): outputs V, alpha, theta, q, qdot, ax, az; inputs
+    de, thrust. One segment per manoeuvre of the flight (``segments``: their indices, default
+    all); x0 = each segment's first measured V, alpha, theta, q (:func:`tc04_data` holds
+    FVSysID's fixed start :data:`HFB320_X0` instead)."""
+    name = getattr(flight, "name", "flight")
+    missing = [c for c in _HFB320_OUTPUTS + _HFB320_INPUTS if c not in flight]
+    if missing:
+        raise AeroderivError(f"{name}: the HFB-320 longitudinal equations need channel(s) "
+                             f"{', '.join(missing)} (aeroderiv data hfb320 writes them)")
+    ch = {c: np.asarray(flight[c], float) for c in _HFB320_OUTPUTS + _HFB320_INPUTS}
+    check_finite_channels(ch, name)
+    return segments_data(flight, ch, _HFB320_OUTPUTS, _HFB320_INPUTS, 4, segments, name)

@@ -45,7 +45,7 @@ import numpy as np
 from .._errors import AeroderivError
 from ..aircraft import ATTAS, Aircraft
 from ..sim._eom import G0
-from ._model import OemData, OemModel, check_finite_channels, oem_data, selected_segments
+from ._model import OemData, OemModel, check_finite_channels, segments_data
 
 __all__ = ["lateral_6dof", "lateral_6dof_data", "lateral_6dof_outputs", "lateral_equations",
            "rate_regressors", "LATERAL_6DOF_INPUTS", "LATERAL_6DOF_OUTPUTS"]
@@ -214,13 +214,4 @@ def lateral_6dof_data(flight, aircraft: Aircraft = ATTAS, *, segments=None,
     else:
         ch["thrust"], ch["thrust_diff"] = np.zeros(n), np.zeros(n)
     check_finite_channels(ch, name)
-    zs, us, x0s, ts = [], [], [], []
-    for i, s in selected_segments(flight, segments, name):
-        if s.stop - s.start < 2:
-            raise AeroderivError(f"{name}: segment {i} has fewer than two samples")
-        z = np.column_stack([ch[c][s] for c in outputs])
-        zs.append(z)
-        us.append(np.column_stack([ch[c][s] for c in LATERAL_6DOF_INPUTS]))
-        x0s.append(z[0, :4].copy())
-        ts.append(flight.t[s])
-    return oem_data(zs, us, flight.dt, x0s, ts)
+    return segments_data(flight, ch, outputs, LATERAL_6DOF_INPUTS, 4, segments, name)

@@ -182,6 +182,22 @@ def selected_segments(flight, segments, name: str):
         raise AeroderivError(f"{name}: no segments selected")
 
 
+def segments_data(flight, ch: dict, outputs, inputs, n_states: int, segments, name: str) -> OemData:
+    """An :class:`OemData` with one segment per chosen manoeuvre of ``flight``
+    (:func:`selected_segments`): z the channels ``outputs`` of ``ch`` (name -> array over the
+    whole flight), u the channels ``inputs``, x0 each segment's first ``n_states`` outputs."""
+    zs, us, x0s, ts = [], [], [], []
+    for i, s in selected_segments(flight, segments, name):
+        if s.stop - s.start < 2:
+            raise AeroderivError(f"{name}: segment {i} has fewer than two samples")
+        z = np.column_stack([ch[c][s] for c in outputs])
+        zs.append(z)
+        us.append(np.column_stack([ch[c][s] for c in inputs]))
+        x0s.append(z[0, :n_states].copy())
+        ts.append(flight.t[s])
+    return oem_data(zs, us, flight.dt, x0s, ts)
+
+
 def check_data(model: OemModel, data: OemData) -> None:
     """One clear line naming what does not fit between a model and its data."""
     ny, nu, nx = len(model.outputs), len(model.inputs), len(model.states)
