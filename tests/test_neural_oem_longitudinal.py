@@ -154,6 +154,54 @@ def test_twin_output_error_approaches_the_truth(twin):
     assert sum(e1.values()) < 0.8 * sum(e0.values()), (e1, e0)
 
 
+@pytest.mark.slow
+def test_gradient_and_first_order_training_in_the_longitudinal_equations(twin, record):
+    """What SCG and BFGS minimise: J's reverse-mode gradient through the HFB-320 integration
+    (checkpointed) equals central differences along random directions in all weights and initial
+    states (float64, 1e-6 relative), on the twin; on the record, from the start fitted to its
+    coefficients, 5 SCG and 20 BFGS iterations each lower J without a rise, and the recorded cost
+    is J of the weights returned. (On the noise-free twin J's gradient is so large that BFGS's
+    first, unscaled step is halved more than 20 times before one is accepted: measured, 21
+    function evaluations and 1 gradient in 20 iterations, J unchanged.)"""
+    from aeroderiv_jax.neural_oem import _train
+
+    start = fit_flight(N.hfb320_coefficients(twin),
+                       FitConfig(inputs=N.LONGITUDINAL_INPUTS, outputs=N.LONGITUDINAL_OUTPUTS,
+                                 iterations=300, seeds=1, arch=ARCH))
+    cfg = N.NeuralOemConfig(x0="estimate")
+    model, template, params, args, _ = _train._problem(start.model, twin, None, cfg, 9.80665,
+                                                       equations="hfb320_longitudinal")
+    p = jax.tree_util.tree_map(lambda a: a[0], params)
+    p = dict(p, dx0=p["dx0"] + 0.2)  # initial states off the data: their gradient is not ~0
+    kw = dict(model=model, template=template, dt=twin.dt)
+    cost = jax.jit(lambda q: N.output_error_cost(q, args, **kw))
+    J, g = jax.jit(jax.value_and_grad(lambda q: N.output_error_cost(q, args, **kw)))(p)
+    assert np.isfinite(J)
+    flat, unravel = jax.flatten_util.ravel_pytree(p)
+    gflat = jax.flatten_util.ravel_pytree(g)[0]
+    eps = np.finfo(np.float64).eps
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        d = rng.standard_normal(flat.shape)
+        d /= np.linalg.norm(d)
+        h = eps ** (1 / 3) * max(1.0, float(jnp.max(jnp.abs(flat))))
+        fd = (cost(unravel(flat + h * d)) - cost(unravel(flat - h * d))) / (2 * h)
+        ad = float(gflat @ d)
+        assert abs(fd - ad) <= 1e-6 * abs(ad), (fd, ad)
+    start = fit_flight(N.hfb320_coefficients(record),
+                       FitConfig(inputs=N.LONGITUDINAL_INPUTS, outputs=N.LONGITUDINAL_OUTPUTS,
+                                 iterations=300, seeds=1, arch=ARCH))
+    for method, iters in (("scg", 5), ("bfgs", 20)):
+        res = N.train_output_error(start.model, record, config=N.NeuralOemConfig(
+            method=method, iterations=iters, x0="data"), equations="hfb320_longitudinal")
+        assert res.ok.all() and np.all(res.cost < res.start_cost), (method, res.message)
+        h = res.history[0, : int(res.iterations[0]) + 1]
+        assert np.all(np.diff(h) <= 1e-12 * abs(h[0])), (method, h)
+        v = record.z[0] - res.y[0][0]
+        np.testing.assert_allclose(0.5 * np.sum(np.log(np.mean(v * v, axis=0))), res.cost[0],
+                                   rtol=1e-10)
+
+
 def test_bad_input_is_one_clear_error(record):
     rng = np.random.default_rng(0)
     lat_in, lat_out = N.NETWORK_INPUTS, N.NETWORK_OUTPUTS
