@@ -70,7 +70,7 @@ def cli_run(clean_sim, tmp_path_factory):
 
 def _named(rep) -> str:
     """The one term the run names: the hidden Cl_beta_alpha, or Cl_beta_de where the report
-    says first that alpha and de vary together on this flight. Which of the two wins is decided
+    says that alpha and de vary together on this flight. Which of the two wins is decided
     by the last digits (measured: Cl_beta_de with XLA held to AVX, or at its optimisation level
     0), so a test that asserts one of them would depend on the processor's rounding."""
     names = [e["name"] for e in rep["effects"]]

@@ -76,22 +76,12 @@ def test_gradient_through_integration_equals_central_differences(twin, untrained
     """Reverse mode through the RK4 recursion against central differences, float64, 1e-6
     relative: along random directions in all weights and initial states, and per weight of the
     output layer."""
+    from _gradcheck import check_directional
+
     p, args, kw = _problem(twin, untrained)
     p = dict(p, dx0=p["dx0"] + 0.3)  # initial states off the data: their gradient is not ~0
-    cost = jax.jit(lambda q: N.output_error_cost(q, args, **kw))
-    J, g = jax.jit(jax.value_and_grad(lambda q: N.output_error_cost(q, args, **kw)))(p)
-    assert np.isfinite(J)
-    flat, unravel = jax.flatten_util.ravel_pytree(p)
-    gflat = jax.flatten_util.ravel_pytree(g)[0]
+    J, g, cost = check_directional(lambda q: N.output_error_cost(q, args, **kw), p, seed=0)
     eps = np.finfo(np.float64).eps
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        d = rng.standard_normal(flat.shape)
-        d /= np.linalg.norm(d)
-        h = eps ** (1 / 3) * max(1.0, float(jnp.max(jnp.abs(flat))))
-        fd = (cost(unravel(flat + h * d)) - cost(unravel(flat - h * d))) / (2 * h)
-        ad = float(gflat @ d)
-        assert abs(fd - ad) <= 1e-6 * abs(ad), (fd, ad)
     last = p["w"][-1]  # (3 outputs, 14, 1): every weight of the output layers
     for idx in [(0, 0, 0), (1, 5, 0), (2, 13, 0)]:
         e = np.zeros(last.shape)

@@ -163,6 +163,8 @@ def test_gradient_and_first_order_training_in_the_longitudinal_equations(twin, r
     is J of the weights returned. (On the noise-free twin J's gradient is so large that BFGS's
     first, unscaled step is halved more than 20 times before one is accepted: measured, 21
     function evaluations and 1 gradient in 20 iterations, J unchanged.)"""
+    from _gradcheck import check_directional
+
     from aeroderiv_jax.neural_oem import _train
 
     start = fit_flight(N.hfb320_coefficients(twin),
@@ -174,20 +176,7 @@ def test_gradient_and_first_order_training_in_the_longitudinal_equations(twin, r
     p = jax.tree_util.tree_map(lambda a: a[0], params)
     p = dict(p, dx0=p["dx0"] + 0.2)  # initial states off the data: their gradient is not ~0
     kw = dict(model=model, template=template, dt=twin.dt)
-    cost = jax.jit(lambda q: N.output_error_cost(q, args, **kw))
-    J, g = jax.jit(jax.value_and_grad(lambda q: N.output_error_cost(q, args, **kw)))(p)
-    assert np.isfinite(J)
-    flat, unravel = jax.flatten_util.ravel_pytree(p)
-    gflat = jax.flatten_util.ravel_pytree(g)[0]
-    eps = np.finfo(np.float64).eps
-    rng = np.random.default_rng(1)
-    for _ in range(3):
-        d = rng.standard_normal(flat.shape)
-        d /= np.linalg.norm(d)
-        h = eps ** (1 / 3) * max(1.0, float(jnp.max(jnp.abs(flat))))
-        fd = (cost(unravel(flat + h * d)) - cost(unravel(flat - h * d))) / (2 * h)
-        ad = float(gflat @ d)
-        assert abs(fd - ad) <= 1e-6 * abs(ad), (fd, ad)
+    check_directional(lambda q: N.output_error_cost(q, args, **kw), p, seed=1)
     start = fit_flight(N.hfb320_coefficients(record),
                        FitConfig(inputs=N.LONGITUDINAL_INPUTS, outputs=N.LONGITUDINAL_OUTPUTS,
                                  iterations=300, seeds=1, arch=ARCH))
@@ -298,14 +287,27 @@ def test_cli_fit_by_output_error_in_the_longitudinal_equations(attas_path, tmp_p
     assert oe["final_cost"][0] < oe["start_cost"][0]
     assert (out / "segment_0.png").is_file() and (out / "derivatives.md").is_file()
     assert tuple(load_model(out / "model.npz").model.outputs) == N.LONGITUDINAL_OUTPUTS
-    for args, words in ((("--inputs", "beta,pstar,rstar,da,dr,alpha"), ("--inputs", "vhat,alpha,qhat,de")),
+    for args, words in ((("--inputs", "beta,pstar,rstar,da,dr,alpha"), ("--inputs beta", "vhat,alpha,qhat,de")),
                         (("--ay", "sensor"), ("--ay sensor", "lateral equations only")),
-                        (("--outputs", "CD,CL"), ("--outputs CD,CL,Cm",))):
-        base = dict(zip(("--outputs",), ("CD,CL,Cm",)))
-        argv = [a for kv in ({**base, **dict(zip(args[::2], args[1::2]))}).items() for a in kv]
-        e = run_cli("fit", csv, "--by", "output-error", *argv, "-o", tmp_path / "bad")
-        assert e.returncode == 2 and len(e.stderr.strip().splitlines()) == 1, e.stderr
-        assert all(w in e.stderr for w in words), e.stderr
-        assert not (tmp_path / "bad").exists()
-    lat = run_cli("fit", csv, "--by", "output-error", "-o", tmp_path / "bad")
-    assert lat.returncode == 2 and "no channel 'beta'" in lat.stderr and "h.csv" in lat.stderr, lat.stderr
+                        (("--oe-tol", 1e-6), ("--oe-tol", "gauss-newton"))):
+        e = run_cli("fit", csv, "--by", "output-error", "--outputs", "CD,CL,Cm", *args,
+                    "-o", tmp_path / "bad")
+        _one_line_cli(e, words, tmp_path / "bad")
+    e = run_cli("fit", csv, "--by", "output-error", "--outputs", "CD,CL", "-o", tmp_path / "bad")
+    _one_line_cli(e, ("--outputs CD,CL:", "--outputs CD,CL,Cm"), tmp_path / "bad")
+    # the lateral equations (the default channels) on this CSV: the missing channel, named
+    e = run_cli("fit", csv, "--by", "output-error", "-o", tmp_path / "bad")
+    _one_line_cli(e, ("no channel 'beta'", "h.csv"), tmp_path / "bad")
+    # a flight of another aircraft (its sidecar says so) is refused: the equations are the HFB-320's
+    side = json.loads(csv.with_suffix(".json").read_text())
+    other = tmp_path / "other.csv"
+    other.write_text(csv.read_text())
+    other.with_suffix(".json").write_text(json.dumps(side | {"aircraft_name": "ATTAS"}))
+    e = run_cli("fit", other, "--by", "output-error", "--outputs", "CD,CL,Cm", "-o", tmp_path / "bad")
+    _one_line_cli(e, ("other.csv", "HFB-320", "ATTAS"), tmp_path / "bad")
+
+
+def _one_line_cli(r, words, out):
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert all(w in r.stderr for w in words), (words, r.stderr)
+    assert "Traceback" not in r.stderr and not out.exists()

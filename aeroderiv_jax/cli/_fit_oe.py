@@ -95,12 +95,14 @@ def _equations(inputs, outputs, default_inputs):
     lat, lon = EQUATIONS["lateral_6dof"], EQUATIONS["hfb320_longitudinal"]
     if outputs == lon.outputs:
         if inputs not in (default_inputs, lon.inputs):
-            raise AeroderivError(f"--by output-error --outputs {','.join(lon.outputs)}: the network "
-                                 f"of the HFB-320 longitudinal equations maps {','.join(lon.inputs)}; "
-                                 "leave --inputs at its default or give exactly these")
+            raise AeroderivError(f"--inputs {','.join(inputs)}: with --outputs {','.join(lon.outputs)} "
+                                 "the network of the HFB-320 longitudinal equations maps "
+                                 f"{','.join(lon.inputs)}; leave --inputs at its default or give "
+                                 "exactly these")
         return lon
     if inputs != lat.inputs or outputs != lat.outputs:
-        raise AeroderivError(f"--by output-error: the network of the lateral equations maps "
+        raise AeroderivError(f"--inputs {','.join(inputs)} --outputs {','.join(outputs)}: with --by "
+                             f"output-error the network of the lateral equations maps "
                              f"{','.join(lat.inputs)} -> {','.join(lat.outputs)}, that of the "
                              f"HFB-320 longitudinal ones {','.join(lon.inputs)} -> "
                              f"{','.join(lon.outputs)}; leave --inputs and --outputs at their "
@@ -108,12 +110,25 @@ def _equations(inputs, outputs, default_inputs):
     return lat
 
 
+def _check_hfb320(flight, path) -> None:
+    """The longitudinal equations carry the HFB-320's constants: a flight whose sidecar names
+    another aircraft (or carries its own data) is refused."""
+    from .._errors import AeroderivError
+
+    name = flight.meta.get("aircraft_name")
+    if isinstance(flight.meta.get("aircraft"), dict) or (name and name != "HFB-320"):
+        raise AeroderivError(f"{path}: --outputs CD,CL,Cm trains in the HFB-320's longitudinal "
+                             f"equations (its mass, inertia and geometry), but the flight is of "
+                             f"{name or 'another aircraft (its sidecar gives one)'}")
+
+
 def _longitudinal_eem(coef, eq):
     """The EEM on the coefficients the start was fitted to, keyed as the PDM is (TC04's keys)."""
     from ..eem import eem, eem_table
 
     rename = dict(zip(eq.inputs, eq.keys))
-    table = eem_table(eem(coef, eq.outputs, eq.inputs))["EEM"]
+    # no excitation check: its reference levels are the ATTAS records'
+    table = eem_table(eem(coef, eq.outputs, eq.inputs, excitation_reference=None))["EEM"]
     out = {}
     for k, v in table.items():
         c, _, i = k.partition("_")
@@ -154,8 +169,11 @@ def run_output_error(args) -> int:
                              f"{','.join(outputs)} trains in the HFB-320 longitudinal ones)")
     parse_arch(args.arch, len(inputs), len(outputs))
     segments = _segments(args.segments)
+    if args.oe_tol is not None and (args.oe_method != "gauss-newton" or not args.oe_tol > 0):
+        raise AeroderivError(f"--oe-tol {args.oe_tol}: a positive number, with --oe-method gauss-newton")
     flight = read_csv(args.flight)
     if longitudinal:
+        _check_hfb320(flight, args.flight)
         data = hfb320_data(flight, segments=segments)
         coef = hfb320_coefficients(data, name=f"{args.flight}: coefficients")
         aircraft, saved_aircraft = ATTAS, None  # the HFB-320's constants are in its equations
@@ -166,8 +184,6 @@ def run_output_error(args) -> int:
         coef = flight
     config = FitConfig(inputs=inputs, outputs=outputs, arch=args.arch, method=args.method,
                        iterations=args.iterations, seeds=args.seeds, seed=args.seed, hvp=args.hvp)
-    if args.oe_tol is not None and (args.oe_method != "gauss-newton" or not args.oe_tol > 0):
-        raise AeroderivError(f"--oe-tol {args.oe_tol}: a positive number, with --oe-method gauss-newton")
     oe_config = NeuralOemConfig(method=args.oe_method, iterations=args.oe_iterations, x0=args.x0,
                                 **({} if args.oe_tol is None else {"tol": args.oe_tol}),
                                 ay=args.ay)
@@ -216,6 +232,7 @@ def run_output_error(args) -> int:
              atomic_write_text(out / "derivatives.md", md),
              atomic_write_json(out / "train.json", train_rec),
              save_model(out / "model.npz", res.model, aircraft=saved_aircraft,
+                        units={"vhat": "1", "qhat": "1"} if longitudinal else None,
                         training={k: v for k, v in train_rec["output_error"].items()
                                   if k != "cost_history"} | {"interrupted": interrupted,
                                                              "by": "output-error"},

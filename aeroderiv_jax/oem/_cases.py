@@ -15,6 +15,8 @@ import numpy as np
 from .._errors import AeroderivError
 from ..flight import read_matrix
 from ._model import OemData, check_finite_channels, oem_data, segments_data
+from ._models import HFB320_INPUTS as _HFB320_INPUTS
+from ._models import HFB320_OUTPUTS as _HFB320_OUTPUTS
 
 __all__ = ["tc01_data", "tc03_data", "tc11_data", "tc04_data", "hfb320_data", "HFB320_X0"]
 
@@ -118,9 +120,6 @@ def tc04_data(path: str | os.PathLike) -> OemData:
     return oem_data(z, u, _dt(m, path), np.asarray(HFB320_X0), [m[:, 0]])
 
 
-#: hfb320_data's channels: outputs (TC04's order), then inputs
-_HFB320_OUTPUTS = ("V", "alpha", "theta", "q", "qdot", "ax", "az")
-_HFB320_INPUTS = ("de", "thrust")
 
 
 def hfb320_data(flight, *, segments=None) -> OemData:
@@ -133,8 +132,9 @@ def hfb320_data(flight, *, segments=None) -> OemData:
     name = getattr(flight, "name", "flight")
     missing = [c for c in _HFB320_OUTPUTS + _HFB320_INPUTS if c not in flight]
     if missing:
-        raise AeroderivError(f"{name}: the HFB-320 longitudinal equations need channel(s) "
-                             f"{', '.join(missing)} (aeroderiv data hfb320 writes them)")
+        raise AeroderivError(f"{name}: the HFB-320 longitudinal equations (fit --by output-error "
+                             f"--outputs CD,CL,Cm) need channel(s) {', '.join(missing)} "
+                             "(aeroderiv data hfb320 writes them)")
     ch = {c: np.asarray(flight[c], float) for c in _HFB320_OUTPUTS + _HFB320_INPUTS}
     check_finite_channels(ch, name)
     return segments_data(flight, ch, _HFB320_OUTPUTS, _HFB320_INPUTS, 4, segments, name)
