@@ -225,9 +225,8 @@ def test_quadratic_reaches_linear_solution_in_n_steps(cond):
     # |x - x*| = |A^-1 g| <= |A^-1|_2 |g| and the stop guarantees |g| <= gtol_abs
     bound = float(out.state.gtol_abs) / np.linalg.eigvalsh(A).min()
     assert np.linalg.norm(np.asarray(out.params) - x_star) <= bound
-    # every step of a convex quadratic succeeds: one trial + one curvature gradient each
     k = int(out.iterations)
-    assert int(out.n_fun) == 1 + k and int(out.n_grad) == 1 + 2 * k
+    assert int(out.n_fun) == 1 + k  # one trial per iteration
     # never up: a step is taken only if Delta >= 0, i.e. if its computed cost is not above the
     # previous computed cost, and the history records those very numbers (exact, any processor)
     h = out.history[: k + 1]
@@ -242,6 +241,13 @@ def test_quadratic_reaches_linear_solution_in_n_steps(cond):
     above = h[:-1] - E_star > 2 * e * (cond + 1)
     assert above[0] and np.all(np.diff(h)[above] < 0)
     assert np.all(np.isnan(out.history[k + 1 :]))
+    # every step taken from above that floor succeeds: one trial and one curvature gradient each
+    # (the run cut after those steps; a step from the floor is decided by rounding: measured, with
+    # XLA held to SSE4_2 the 12th step at cond 100, from E - E* = 8.9e-16, is not a success)
+    m = int(np.argmin(above)) if not above.all() else k
+    cut = scg_run(fun, jnp.zeros(n), ScgConfig(lambda_1=1e-15), max_iters=m)
+    assert int(cut.iterations) == m
+    assert int(cut.n_fun) == 1 + m and int(cut.n_grad) == 1 + 2 * m
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
