@@ -120,8 +120,6 @@ def tc04_data(path: str | os.PathLike) -> OemData:
     return oem_data(z, u, _dt(m, path), np.asarray(HFB320_X0), [m[:, 0]])
 
 
-
-
 def hfb320_data(flight, *, segments=None) -> OemData:
     """:func:`tc04_data`'s layout from a :class:`~aeroderiv_jax.flight.FlightData` with the
     HFB-320's longitudinal channels in SI units (``aeroderiv data hfb320``'s CSV, read by
@@ -132,9 +130,8 @@ def hfb320_data(flight, *, segments=None) -> OemData:
     name = getattr(flight, "name", "flight")
     missing = [c for c in _HFB320_OUTPUTS + _HFB320_INPUTS if c not in flight]
     if missing:
-        raise AeroderivError(f"{name}: the HFB-320 longitudinal equations (fit --by output-error "
-                             f"--outputs CD,CL,Cm) need channel(s) {', '.join(missing)} "
-                             "(aeroderiv data hfb320 writes them)")
+        raise AeroderivError(f"{name}: the HFB-320 longitudinal equations need channel(s) "
+                             f"{', '.join(missing)} (aeroderiv data hfb320 writes them)")
     ch = {c: np.asarray(flight[c], float) for c in _HFB320_OUTPUTS + _HFB320_INPUTS}
     check_finite_channels(ch, name)
     return segments_data(flight, ch, _HFB320_OUTPUTS, _HFB320_INPUTS, 4, segments, name)
