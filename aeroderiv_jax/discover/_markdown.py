@@ -137,8 +137,10 @@ def report_markdown(res: DiscoverResult, report: dict | None = None) -> str:
     sep = rep.get("separation")
     if sep is not None:
         L.append("Flow separation (a candidate where CL is modelled): " + (
-            "named; its fixed shape (alpha*, a1, tau1, tau2) is held in the model and its "
-            "amplitudes refitted with the other terms." if sep.get("named") else
+            "named; its fixed shape (alpha*, a1, tau1, tau2) is held in the coefficient "
+            "model and its amplitudes refitted with the other terms (the output-error "
+            "refit below, where the states are simulated, estimates the shape of a "
+            "quasi-steady one too)." if sep.get("named") else
             f"not named: {sep.get('reason')}."))
         L.append("")
     L.append("## Gap (RMS of measured minus model) before and after")

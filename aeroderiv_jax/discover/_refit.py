@@ -15,7 +15,12 @@ states, so no measured signal is differentiated. The refit model is an
   lateral and normal accelerations in coefficient form);
 * parameters: every term of CY, Cl, Cn, CL, Cm (baseline and named), by name
   (``Cl_beta_alpha``), started at the equation-error estimates, and each segment's initial
-  state (estimated, started at its first measured sample).
+  state (estimated, started at its first measured sample). A flow separation that reads the
+  simulated alpha (quasi-steady, alpha integrated: :mod:`._simulate`) adds its shape,
+  ``separation_alpha_star``, ``separation_a1``, ``separation_tau2`` (rad, 1/rad, s; one set
+  shared by CL, Cm, as the workflow names it), started at the values it was named with; its
+  amplitudes are terms like the others. A lagged separation (tau1 > 0) keeps its shape and
+  reads its measured channel.
 
 The fit is Gauss-Newton on det R (``oem``'s defaults, at most ``max_iter`` iterations), with
 Cramer-Rao bounds white and coloured (Morelli and Klein's correction). Its gaps are computed
@@ -41,8 +46,9 @@ import numpy as np
 
 from .._errors import AeroderivError
 from ._simulate import (STATES, _LAT, _LONG, _structure, make_derivative, simulate_model,
-                        simulated_groups, simulation_inputs)
-from ._terms import design_matrix, term_name
+                        simulated_groups, simulation_inputs, state_separations)
+from ._terms import (SeparationRegressor, design_matrix, separation_regressor, term_name,
+                     with_separation_channels)
 from ._windows import diff_noise_std
 
 __all__ = ["refit_model", "oem_refit", "OEM_MAX_ITER", "OEM_METHOD"]
@@ -58,6 +64,23 @@ OEM_METHOD = ("output error (aeroderiv_jax.oem.oem): the equations of motion int
 
 _FORCE = {"lat": "CY", "lon": "CL"}
 
+#: the separation's shape parameters the refit estimates, their names' prefix and the
+#: "coefficient" their rows carry
+SHAPE_PARAMETERS = ("alpha_star", "a1", "tau2")
+SHAPE_PREFIX = "separation_"
+SHAPE_COEFFICIENT = "separation"
+
+
+def _with_shape(model: Mapping, shape: Mapping) -> dict:
+    """``model`` with the shape of its separation terms that read the simulated alpha replaced
+    (the tau1 = 0 ones; a lagged one keeps its own)."""
+    out = {}
+    for c, terms in model.items():
+        out[c] = [separation_regressor(t.coefficient, {**t.parameter_dict, **shape})
+                  if isinstance(t, SeparationRegressor) and t.parameter_dict["tau1"] == 0 else t
+                  for t in terms]
+    return out
+
 
 def _sim_model(model: Mapping) -> dict:
     return {c: tuple(model[c]) for c in sorted(model) if c in ("CY", "Cl", "Cn", "CL", "Cm")}
@@ -66,7 +89,8 @@ def _sim_model(model: Mapping) -> dict:
 def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "estimate"):
     """(OemModel, OemData, names): the output-error model of ``model`` (module docstring) on
     ``flight``, started at ``theta`` ({coefficient: estimates in term order}); ``names``: the
-    (coefficient, term index, parameter name) of every aerodynamic parameter."""
+    (coefficient, term index, parameter name) of every aerodynamic parameter, and ("separation",
+    shape key, parameter name) of a separation's shape (module docstring)."""
     from ..oem import OemModel, oem_data
 
     sim = _sim_model(model)
@@ -89,8 +113,20 @@ def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "
             pnames.append((c, k, n))
             start[n] = float(th[k])
     order = tuple(n for _, _, n in pnames)
+    shapes = {tuple(sorted(t.parameter_dict.items())) for t in state_separations(items, lon)}
+    shape_keys = ()
+    if len(shapes) == 1:  # one separation (CL, Cm with the same shape): its shape is estimated
+        shared = dict(next(iter(shapes)))
+        shape_keys = SHAPE_PARAMETERS
+        for k in shape_keys:
+            n = SHAPE_PREFIX + k
+            pnames.append((SHAPE_COEFFICIENT, k, n))
+            start[n] = float(shared[k])
     integ_a = jnp.asarray(integ)
     nU = U.shape[1]
+
+    def shape(th):
+        return {k: th[SHAPE_PREFIX + k] for k in shape_keys} if shape_keys else None
 
     def full(x, u):
         s = jnp.stack([u[idx[c]] for c in STATES])
@@ -100,12 +136,12 @@ def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "
         return jnp.stack([th[n] for n in order])
 
     def state(x, u, th):
-        return deriv(full(x, u), u[:nU], u[nU], vec(th))[integ_a]
+        return deriv(full(x, u), u[:nU], u[nU], vec(th), shape(th))[integ_a]
 
     def output(x, u, th):
         if not forces:
             return x
-        C = coefficients(full(x, u), u[:nU], vec(th))
+        C = coefficients(full(x, u), u[:nU], vec(th), shape(th))
         return jnp.concatenate([x, jnp.stack([C[c] for c in forces])])
 
     zs, us, x0s, ts = [], [], [], []
@@ -150,7 +186,9 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
     {estimate, std_error}, output_error {estimate, crb, crb_colored}, z (their difference over
     the root sum of squares of the two bounds)}], gap {coefficient or state: RMS with the
     output-error estimates}, windows (``windows(t, residual, sd=...)`` of each simulated state,
-    when given), and ``reason`` where it failed. Private keys ``_simulation`` (the states with
+    when given), ``separation`` {alpha_star, a1, tau2} where a separation's shape was refitted
+    (its rows have ``coefficient`` "separation" and no equation-error standard error: the
+    equation-error fit holds the shape), and ``reason`` where it failed. Private keys ``_simulation`` (the states with
     the output-error estimates) and ``_theta`` ({coefficient: estimates}) hold arrays for the
     figures."""
     from ..oem import oem
@@ -173,29 +211,40 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
     if not finite:
         out["reason"] = "the output-error fit diverged (non-finite estimates)"
         return out
-    theta = {c: np.zeros(len(fit.model[c])) for c in fit.model}
-    for c in fit.model:
-        theta[c] = np.asarray(fit.theta[c], float).copy()
-    rows = []
+    theta = {c: np.asarray(fit.theta[c], float).copy() for c in fit.model}
+    rows, shape = [], {}
     for c, k, n in pnames:
         est = float(res.estimates[n])
-        theta[c][k] = est
         crb = float(res.crb.get(n, float("nan")))
         crbc = float((res.crb_colored or {}).get(n, float("nan")))
-        ee, se = float(fit.theta[c][k]), float(fit.std_errors[c][k])
+        if c == SHAPE_COEFFICIENT:  # held in the equation-error fit: no standard error there
+            shape[k] = est
+            ee, se = float(om.start[n]), float("nan")
+        else:
+            theta[c][k] = est
+            ee, se = float(fit.theta[c][k]), float(fit.std_errors[c][k])
         bound = crbc if np.isfinite(crbc) else crb
-        den = math.sqrt(se**2 + bound**2)
+        den = math.sqrt(se**2 + bound**2) if np.isfinite(se) else float("nan")
         rows.append({"name": n, "coefficient": c,
                      "equation_error": {"estimate": ee, "std_error": se},
                      "output_error": {"estimate": est, "crb": crb, "crb_colored": crbc},
                      "z": (est - ee) / den if den > 0 else float("nan")})
     out["parameters"] = rows
     out["_theta"] = theta
+    model = dict(fit.model)
+    if shape:
+        if shape["a1"] <= 0 or shape["tau2"] < 0:
+            out["reason"] = (f"the output-error fit left the separation's shape outside its "
+                             f"range (a1 {shape['a1']:.4g}, tau2 {shape['tau2']:.4g})")
+            return out
+        model = _with_shape(fit.model, shape)
+        flight = with_separation_channels(flight, model)
+        out["separation"] = dict(shape)
     gap = {}
-    for c in fit.model:
-        A = design_matrix(fit.model[c], flight.channels)
+    for c in model:
+        A = design_matrix(model[c], flight.channels)
         gap[c] = float(np.sqrt(np.mean((np.asarray(flight[c]) - A @ theta[c]) ** 2)))
-    sim_model = _sim_model(fit.model)
+    sim_model = _sim_model(model)
     try:
         sim = simulate_model(flight, sim_model, {c: theta[c] for c in sim_model}, aircraft,
                              sensitivity=True, check_finite=False)

@@ -26,6 +26,15 @@ step (:func:`aeroderiv_jax.sim.rk4_step`, ``substeps`` steps per sample interval
 ``lax.scan``, the measured inputs linearly interpolated between samples; each segment starts
 from the measured state at its first sample. The sensitivities d state / d theta are
 forward-mode derivatives through that scan (``jax.jacfwd``).
+
+A flow separation term (:class:`._terms.SeparationRegressor`, quasi-steady: tau1 = 0) reads the
+*simulated* alpha where alpha is integrated: its regressor is computed at every evaluation from
+the state's alpha and the angle-of-attack rate of these equations. The lift reads that rate and
+the rate the lift, so the rate is the root of the scalar equation alpha' = y0 - k (CL(alpha') -
+CL(0)), k = qbar S / (m V cos beta), solved as the simulator solves it
+(:func:`aeroderiv_jax.sim._separation.downstroke_rate`). Elsewhere (alpha measured, or a lagged
+separation, tau1 > 0, whose point would be a state of its own) the term reads its channel
+``separation_<coefficient>``, computed from the measured alpha.
 """
 
 from __future__ import annotations
@@ -41,10 +50,13 @@ from .._compile import CompileCache, signature
 from .._errors import AeroderivError
 from ..aircraft import Aircraft
 from ..sim._eom import G0, rk4_step
+from ..sim._separation import (downstroke_rate, kirchhoff_point, separation_argument,
+                               separation_increment)
 from ..sim._terms import Term, evaluate_term
+from ._terms import SeparationRegressor
 
 __all__ = ["STATES", "SIMULATION_INPUTS", "simulated_groups", "missing_inputs", "simulate_model",
-           "state_sensitivity", "make_derivative", "simulation_inputs"]
+           "state_sensitivity", "make_derivative", "simulation_inputs", "state_separations"]
 
 STATES = ("alpha", "q", "theta", "beta", "p", "r", "phi")
 _LONG = ("alpha", "q", "theta")
@@ -130,13 +142,22 @@ def _structure(model: Mapping):
     return tuple(items), tuple(offs), pos
 
 
+def state_separations(items, lon: bool) -> tuple:
+    """The separation terms of ``items`` (:func:`_structure`) that read the simulated alpha:
+    quasi-steady (tau1 = 0) ones, where alpha is integrated (``lon``)."""
+    return tuple(t for _, terms in items for t in terms
+                 if lon and isinstance(t, SeparationRegressor) and t.parameter_dict["tau1"] == 0)
+
+
 def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
     """The equations of motion of the module docstring as two pure functions of one instant:
     ``deriv(s, u, Vdot, theta)`` -> d(the 7 STATES)/dt (zero for a group not integrated) and
     ``coefficients(s, u, theta)`` -> {coefficient: value} of the model at that state. ``s``:
     the 7 STATES (entries of a group not integrated are ignored: read from ``u``); ``u``: the
     inputs named ``names`` (:func:`simulation_inputs`) at that instant; ``theta``: the flat
-    vector of the model's estimates in the order of ``items`` (:func:`_structure`). The
+    vector of the model's estimates in the order of ``items`` (:func:`_structure`); ``shape``:
+    None, or {alpha_star, a1, tau2} that replace the shape of every separation term that reads
+    the simulated alpha (:func:`state_separations`; the output-error refit estimates them). The
     simulation and the output-error refit (:mod:`._refit`) integrate the same functions."""
     a = aircraft
     m, S, b, cbar, lref = a.mass, a.S, a.span, a.cbar, a.lateral_ref_length
@@ -166,13 +187,56 @@ def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
                  pstar=p * b / (2 * V), qstar=q * cbar / (2 * V), rstar=r * b / (2 * V))
         return x
 
-    def coefficients(s, u, theta):
-        return coefs(theta, local(s, u))
+    # quasi-steady separation terms that read the simulated alpha: (theta index, term)
+    seps = tuple((o + k, t) for (c, terms), o in zip(items, offs) for k, t in enumerate(terms)
+                 if t in state_separations(items, lon))
+    lift_seps = tuple((j, t) for j, t in seps if t.coefficient == "CL")
 
-    def deriv(s, u, Vdot, theta):
+    def separation_values(alpha, alphadot, shape):
+        out = {}
+        for _, t in seps:
+            p = t.parameter_dict if shape is None else {**t.parameter_dict, **shape}
+            X, sqrtX = kirchhoff_point(separation_argument(alpha, alphadot, p["tau2"]),
+                                       p["alpha_star"], p["a1"])
+            out[t.channels[0]] = separation_increment(t.coefficient, 1.0, X, sqrtX, alpha)
+        return out
+
+    def alpha_rate(x, CL, u):
+        meas = lambda c: u[idx[c]]  # noqa: E731
+        alpha, q, th, beta, p, r, phi = (x[c] for c in STATES)
+        V, rho = meas("V"), meas("rho")
+        T = meas("T_l") + meas("T_r")
+        ca, sa, cb = jnp.cos(alpha), jnp.sin(alpha), jnp.cos(beta)
+        return (q - jnp.tan(beta) * (p * ca + r * sa)
+                + (-0.5 * rho * V * V * S * CL - T * sa) / (m * V * cb)
+                + G0 * (ca * jnp.cos(th) * jnp.cos(phi) + sa * jnp.sin(th)) / (V * cb))
+
+    def flow(s, u, theta, shape=None):
+        """The channels at this instant, the separation regressors from the simulated alpha."""
+        x = local(s, u)
+        if not seps:
+            return x
+        alpha = x["alpha"]
+        x0 = {**x, **separation_values(alpha, jnp.zeros_like(alpha), shape)}
+        y0 = alpha_rate(x0, coefs(theta, x0).get("CL", u[idx["CL"]]), u)
+        if lift_seps:
+            V, rho = u[idx["V"]], u[idx["rho"]]
+            gain = 0.5 * rho * V * S / (m * jnp.cos(x["beta"]))
+
+            def lift(y):  # the part of CL that reads alphadot
+                v = separation_values(alpha, y, shape)
+                return sum(theta[j] * v[t.channels[0]] for j, t in lift_seps)
+
+            y0 = downstroke_rate(y0, gain, lift)
+        return {**x, **separation_values(alpha, y0, shape)}
+
+    def coefficients(s, u, theta, shape=None):
+        return coefs(theta, flow(s, u, theta, shape))
+
+    def deriv(s, u, Vdot, theta, shape=None):
         # s: the 7 states; u: measured inputs at this instant
         meas = lambda c: u[idx[c]]  # noqa: E731
-        x = local(s, u)
+        x = flow(s, u, theta, shape)
         alpha, q, th, beta, p, r, phi = (x[c] for c in STATES)
         V, rho = meas("V"), meas("rho")
         C = coefs(theta, x)
@@ -184,14 +248,13 @@ def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
         Tl, Tr = meas("T_l"), meas("T_r")
         T = Tl + Tr
         ca, sa, cb = jnp.cos(alpha), jnp.sin(alpha), jnp.cos(beta)
-        sphi, cphi, sth, cth = jnp.sin(phi), jnp.cos(phi), jnp.sin(th), jnp.cos(th)
+        sphi, cphi, cth = jnp.sin(phi), jnp.cos(phi), jnp.cos(th)
         zero = jnp.zeros_like(alpha)
         d = [zero] * 7
         if lon:
             Cm = C["Cm"]
             M = qS * cbar * Cm + (rz * Fx - rx * Fz) + ez * T
-            d[0] = (q - jnp.tan(beta) * (p * ca + r * sa) + (-qS * CL - T * sa) / (m * V * cb)
-                    + G0 * (ca * cth * cphi + sa * sth) / (V * cb))
+            d[0] = alpha_rate(x, CL, u)
             d[1] = (M - (Ixx - Izz) * p * r - Ixz * (p * p - r * r)) / Iyy
             d[2] = q * cphi - r * sphi
         if lat:

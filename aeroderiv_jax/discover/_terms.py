@@ -9,7 +9,8 @@ here with positive powers). A *model* is a dict ``{coefficient: [Term, ...]}``; 
 is refitted). A flow separation (:class:`SeparationRegressor`, found by the workflow's step 1b)
 is a row ``{"kind": "separation", "factors": {"alpha": 1}, "knot": {"alpha": alpha_star},
 "parameters": {"alpha_star", "a1", "tau1", "tau2"}, "estimate": amplitude}``: read back, its
-shape (the parameters) is held fixed and its amplitude refitted like every other term's. This
+shape (the parameters) is held fixed and its amplitude refitted like every other term's (the
+output-error refit of the states estimates the shape too: :mod:`._refit`). This
 module names terms (``Cl_beta_alpha``), says them in a sentence, builds the
 linear baseline and the design matrix.
 """
@@ -97,8 +98,10 @@ class SeparationRegressor(Term):
     down-stroke (and with tau1 > 0 the first-order lag tau1 Xdot + X = X0) (:mod:`._separation`).
     Its one factor is the channel ``separation_<coefficient>`` that
     :func:`with_separation_channels` computes from the flight's alpha (alphadot: the 8-point
-    derivative per segment); in JSON it is ``{"kind": "separation", "factors": {"alpha": 1},
-    "knot": {"alpha": alpha_star}, "parameters": {alpha_star, a1, tau1, tau2}}``."""
+    derivative per segment; the simulation of the states evaluates a quasi-steady one at the
+    simulated alpha instead, :mod:`._simulate`); in JSON it is ``{"kind": "separation",
+    "factors": {"alpha": 1}, "knot": {"alpha": alpha_star}, "parameters": {alpha_star, a1,
+    tau1, tau2}}``."""
 
     coefficient: str = "CL"
     parameters: tuple[tuple[str, float], ...] = ()

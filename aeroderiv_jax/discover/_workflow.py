@@ -375,8 +375,10 @@ def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
     (:func:`output_error_refit`; ``config.oem``). Where CL is modelled, flow separation is a
     candidate (:func:`find_separation`, step 1b; ``config.separation``); a starting model's
     separation (``model.json``) is a fixed-shape term whose amplitude is refitted. The
-    separation's regressors are channels ``separation_<coefficient>`` of the result's flight;
-    in the simulation of the states they are inputs computed from the measured alpha.
+    separation's regressors are channels ``separation_<coefficient>`` of the result's flight
+    (computed from the measured alpha, for the coefficient fits); the simulation of the states
+    evaluates a quasi-steady separation at the simulated alpha instead, and the output-error
+    refit estimates its shape with the other parameters (:mod:`._simulate`, :mod:`._refit`).
     """
     cfg = config
     # every setting, channel and the simulation's inputs are checked before any work

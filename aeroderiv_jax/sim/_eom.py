@@ -54,6 +54,7 @@ from .._errors import AeroderivError
 from ..aircraft import Aircraft
 from ._aero import (_as_pytree, aero_state_count, aero_state_rates, alphadot_in_coefficients,
                     body_coefficients, needs_alphadot)
+from ._separation import downstroke_rate
 
 __all__ = [
     "STATE_NAMES",
@@ -140,9 +141,6 @@ def forces_and_moments(acp: AircraftParams, aero, x, u, thrust, rho, flow=None) 
                 f_thrust=f_thrust, m_thrust=m_thrust)
 
 
-_ALPHADOT_NEWTON = 8  # Newton steps on alphadot = f(coefficients(alphadot)), from f(0)
-
-
 def _alphadot(x, xdot):
     """d/dt atan2(w, u) = (u wdot - w udot) / (u^2 + w^2)."""
     u, w = x[0], x[2]
@@ -176,23 +174,13 @@ def _derivative_and_outputs(acp, aero, x, u, thrust, rho, g, alphadot=None):
         # the rigid-body equations give alphadot = A - qbar S CL / (m V cos beta), A free of the
         # aerodynamic coefficients (CD acts along the airspeed, CY and the moments not in the
         # x-z force balance), so alphadot = y0 - k (CL(alphadot) - CL(0)): a scalar equation in
-        # CL alone. CL(y) is constant for y >= 0 (no hysteresis on the up-stroke), so y0 >= 0 is
-        # the root; otherwise the root is negative, where y - y0 + k (CL(y) - CL(0)) increases
-        # with slope >= 1 (the lift loss grows with the down-stroke rate, for a positive lift
-        # amplitude): Newton steps from y0, kept <= 0.
+        # CL alone (:func:`._separation.downstroke_rate`)
         gain = 0.5 * rho * flow["V"] * acp.S / (acp.mass * jnp.cos(flow["beta"]))
 
         def lift(yy):  # the only part of CL that depends on alphadot
             return aero.alphadot_lift({**flow, "alphadot": yy})
 
-        cl0 = lift(zero)
-
-        def newton(_, yy):
-            r, dr = jax.jvp(lambda z: z - y0 + gain * (lift(z) - cl0), (yy,), (jnp.ones_like(yy),))
-            return jnp.minimum(yy - r / dr, 0.0)
-
-        y = jnp.where(y0 >= 0, y0, jax.lax.fori_loop(0, _ALPHADOT_NEWTON, newton,
-                                                     jnp.minimum(y0, 0.0)))
+        y = downstroke_rate(y0, gain, lift)
     flow["alphadot"] = y
     xdot, fm, spec, wdot = _rigid_body(acp, aero, x, flow, u, thrust, rho, g)
     if k:

@@ -48,7 +48,7 @@ from .._errors import AeroderivError
 
 __all__ = ["Separation", "SeparationTerm", "separation_term", "group_separations",
            "SEPARATION_COEFFICIENTS", "SEPARATION_PARAMETERS", "kirchhoff_point",
-           "separation_argument", "separation_increment"]
+           "separation_argument", "separation_increment", "downstroke_rate"]
 
 SEPARATION_COEFFICIENTS = ("CL", "Cm", "CD")
 SEPARATION_PARAMETERS = ("alpha_star", "a1", "tau1", "tau2")
@@ -74,6 +74,28 @@ def separation_increment(coefficient: str, amplitude, X, sqrtX, alpha):
     if coefficient == "CL":
         return amplitude * alpha * (((1.0 + sqrtX) / 2.0) ** 2 - 1.0)
     return amplitude * (1.0 - X)
+
+
+#: Newton steps of :func:`downstroke_rate`
+DOWNSTROKE_NEWTON_STEPS = 8
+
+
+def downstroke_rate(y0, gain, lift, steps: int = DOWNSTROKE_NEWTON_STEPS):
+    """The angle-of-attack rate of equations of motion whose lift reads that rate: the root y
+    of y = y0 - gain (lift(y) - lift(0)), where ``y0`` is the rate with the lift's
+    alphadot-dependent part ``lift`` taken at y = 0 and ``gain`` = qbar S / (m V cos beta).
+    lift(y) is constant for y >= 0 (no hysteresis on the up-stroke), so y0 >= 0 is the root;
+    otherwise the root is negative, where y - y0 + gain (lift(y) - lift(0)) increases with
+    slope >= 1 (the lift loss grows with the down-stroke rate, for a positive lift amplitude):
+    ``steps`` Newton steps from y0, kept <= 0 (pure jnp: differentiable, jit-able)."""
+    zero = jnp.zeros_like(y0)
+    cl0 = lift(zero)
+
+    def newton(_, yy):
+        r, dr = jax.jvp(lambda z: z - y0 + gain * (lift(z) - cl0), (yy,), (jnp.ones_like(yy),))
+        return jnp.minimum(yy - r / dr, 0.0)
+
+    return jnp.where(y0 >= 0, y0, jax.lax.fori_loop(0, steps, newton, jnp.minimum(y0, 0.0)))
 
 
 def _real(v) -> bool:

@@ -1,0 +1,155 @@
+"""Flow separation inside discover's simulation of the states: the separation term reads the
+simulated alpha (and the angle-of-attack rate of the equations), not the measured channel.
+References: the project's 6-DOF simulator, which solves the same algebraic loop in body axes, on
+the noise-free stall approach; a measured alpha made noisy, which must not move the simulation;
+central differences for the sensitivities through the Newton solve."""
+
+import math
+
+import numpy as np
+import pytest
+
+from aeroderiv_jax import ATTAS
+from aeroderiv_jax.discover import linear_baseline, simulate_model, state_sensitivity
+from aeroderiv_jax.discover._terms import separation_regressor, with_separation_channels
+from aeroderiv_jax.sim import ATTAS_DERIVATIVES, simulate_flight
+from aeroderiv_jax.sim._manoeuvres import stall_approach
+
+D = math.pi / 180
+TRUTH = {"alpha_star": 16.0 * D, "a1": 26.0, "tau2": 0.9, "tau1": 0.0}
+AMPLITUDES = {"CL": 5.226, "Cm": -0.04}
+_CACHE = {}
+
+
+def _flight():
+    """The noise-free quasi-steady stall approach (beyond alpha* and back) with the separation
+    hidden in CL and Cm."""
+    if "f" not in _CACHE:
+        terms = [{"coefficient": c, "kind": "separation", "value": v, "parameters": dict(TRUTH)}
+                 for c, v in AMPLITUDES.items()]
+        _CACHE["f"] = simulate_flight(noise=None, manoeuvres=[stall_approach()],
+                                      extra_terms=terms, V=90.0, name="stall")
+    return _CACHE["f"]
+
+
+def _true_model(params=TRUTH):
+    """The simulator's longitudinal model: the linear terms with its derivatives, and the
+    separation of the same form with the true shape and amplitudes."""
+    base = linear_baseline(["CL", "Cm"], ["alpha", "pstar", "qstar", "rstar", "beta", "da",
+                                          "de", "dr"])
+    key = {"pstar": "p", "rstar": "r", "qstar": "q"}
+    model, theta = {}, {}
+    for c, ts in base.items():
+        names = [key.get(t.channels[0], t.channels[0]) if t.channels else "0" for t in ts]
+        vals = [ATTAS_DERIVATIVES.get(f"{c}_{n}", 0.0) for n in names]
+        model[c] = list(ts) + [separation_regressor(c, params)]
+        theta[c] = np.array(vals + [AMPLITUDES[c]])
+    return model, theta
+
+
+@pytest.mark.slow
+def test_separation_state_matches_the_simulator_and_converges():
+    """With the true model, alpha, q, theta integrated with the separation reading the simulated
+    alpha match the 6-DOF simulator, with the O(h^2) error of the inputs' linear interpolation
+    (every second sample: about 4 times the error)."""
+    fine = _flight()
+    assert np.degrees(fine["alpha"].max()) > 18.0  # through the stall
+    coarse = fine.select(slice(None, None, 2))
+    model, theta = _true_model()
+    errs = []
+    for f in (coarse, fine):
+        sim = simulate_model(with_separation_channels(f, model), model, theta, ATTAS)
+        assert sim["simulated"] == ("alpha", "q", "theta")
+        errs.append({s: np.max(np.abs(sim[s] - f[s])) / np.std(f[s]) for s in sim["simulated"]})
+    for s in errs[0]:
+        assert errs[1][s] < 2e-3, (s, errs[1][s])
+        assert errs[0][s] / errs[1][s] > 3.0, (s, errs[0][s], errs[1][s])
+
+
+@pytest.mark.slow
+def test_separation_reads_the_simulated_alpha_not_the_measured_one():
+    """Noise on the measured alpha (its first sample kept) changes the measured channel the
+    separation regressor is computed from on the flight, but not the simulated states: the
+    simulation integrates alpha and evaluates the separation there. A lagged separation (tau1 >
+    0) reads its measured channel, so the same noise moves its simulation."""
+    f = _flight()
+    model, theta = _true_model()
+    rng = np.random.default_rng(0)
+    a = np.asarray(f["alpha"], float).copy()
+    a[1:] += 0.5 * D * rng.standard_normal(a.size - 1)
+    noisy = f.with_channels(alpha=a)
+    clean_in, noisy_in = with_separation_channels(f, model), with_separation_channels(noisy, model)
+    ch = "separation_CL"
+    assert np.max(np.abs(noisy_in[ch] - clean_in[ch])) > 1e-2 * np.max(np.abs(clean_in[ch]))
+    s0 = simulate_model(clean_in, model, theta, ATTAS)
+    s1 = simulate_model(noisy_in, model, theta, ATTAS)
+    for s in s0["simulated"]:
+        np.testing.assert_allclose(s1[s], s0[s], rtol=1e-12, atol=1e-12 * np.abs(s0[s]).max())
+    lag, _ = _true_model(dict(TRUTH, tau1=0.3))
+    l0 = simulate_model(with_separation_channels(f, lag), lag, theta, ATTAS)
+    l1 = simulate_model(with_separation_channels(noisy, lag), lag, theta, ATTAS)
+    assert np.max(np.abs(l1["alpha"] - l0["alpha"])) > 1e-6
+
+
+@pytest.mark.slow
+def test_separation_state_sensitivity_against_central_differences():
+    """d alpha / d (CL separation amplitude) and d q / d (Cm separation amplitude) by forward
+    mode through the RK4 and the Newton solve of the angle-of-attack rate, against central
+    differences."""
+    f = _flight().select(slice(0, 1200))
+    model, theta = _true_model()
+    fl = with_separation_channels(f, model)
+    J, cols = state_sensitivity(fl, model, theta, ATTAS)
+    for c, state in (("CL", 0), ("Cm", 1)):
+        k = cols.index((c, len(model[c]) - 1))
+        h = 1e-4 * abs(theta[c][-1])
+        tp = {cc: v.copy() for cc, v in theta.items()}
+        tm = {cc: v.copy() for cc, v in theta.items()}
+        tp[c][-1] += h
+        tm[c][-1] -= h
+        sp, sm = simulate_model(fl, model, tp, ATTAS), simulate_model(fl, model, tm, ATTAS)
+        name = ("alpha", "q")[state]
+        fd = (sp[name] - sm[name]) / (2 * h)
+        assert np.abs(fd).max() > 0
+        np.testing.assert_allclose(J[:, state, k], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.mark.slow
+def test_oem_refit_estimates_the_separation_shape_against_the_states():
+    """The output-error refit of the true model structure, started from a wrong separation
+    shape (alpha* 0.5 deg high, a1 and tau2 20% low, as the equation-error fit on noisy
+    coefficients might give): 5% white noise on CL, Cm and white sensor noise on alpha, q,
+    theta. The shape and the amplitudes come back within 4 coloured Cramer-Rao bounds of the
+    truth, and the simulated states with the refit are closer to the measured ones than with
+    the start."""
+    from aeroderiv_jax.discover._refit import oem_refit
+    from aeroderiv_jax.discover._workflow import fit_model
+    from aeroderiv_jax.sim import add_coefficient_noise
+
+    f = add_coefficient_noise(_flight(), 0.05, seed=3, names=("CL", "Cm"))
+    rng = np.random.default_rng(5)
+    f = f.with_channels(**{s: np.asarray(f[s]) + sd * rng.standard_normal(f.n_samples)
+                           for s, sd in (("alpha", 0.05 * D), ("q", 0.1 * D),
+                                         ("theta", 0.05 * D))})
+    wrong = {"alpha_star": TRUTH["alpha_star"] + 0.5 * D, "a1": 0.8 * TRUTH["a1"],
+             "tau2": 0.8 * TRUTH["tau2"], "tau1": 0.0}
+    model, _ = _true_model(wrong)
+    fl = with_separation_channels(f, model)
+    fit = fit_model(model, fl.channels, ("CL", "Cm"), fl.segments)
+    r = oem_refit(fl, fit, ATTAS)
+    assert r["success"], r.get("reason")
+    rows = {row["name"]: row for row in r["parameters"]}
+    truth = {"separation_alpha_star": TRUTH["alpha_star"], "separation_a1": TRUTH["a1"],
+             "separation_tau2": TRUTH["tau2"], "CL_separation": AMPLITUDES["CL"],
+             "Cm_separation": AMPLITUDES["Cm"]}
+    for n, v in truth.items():
+        oe = rows[n]["output_error"]
+        assert abs(oe["estimate"] - v) <= 4 * oe["crb_colored"], (n, oe, v)
+    assert rows["separation_a1"]["coefficient"] == "separation"
+    assert rows["separation_a1"]["equation_error"]["estimate"] == pytest.approx(wrong["a1"])
+    assert r["separation"] == {k: rows["separation_" + k]["output_error"]["estimate"]
+                               for k in ("alpha_star", "a1", "tau2")}
+    start = simulate_model(fl, fit.model, fit.theta, ATTAS)
+    for s in ("alpha", "q", "theta"):
+        g0 = float(np.sqrt(np.mean((f[s] - start[s]) ** 2)))
+        assert r["gap"][s] < 0.5 * g0, (s, r["gap"][s], g0)
