@@ -17,7 +17,11 @@ twin (noise as measured on the records, ``ATTAS_NOISE``), on each draw
 Per derivative with |truth| >= 0.04: the truth, each method's mean over the draws, its bias in %
 of the truth with the standard error of that mean, its scatter (std over the draws, ddof 1, %),
 and the neural OE's scatter over the OEM's mean CRB (the aims: mean within 0.3% of the
-truth, scatter <= 1.3 CRB).
+truth, scatter <= 1.3 CRB), and the neural OE's and the OEM's scatter over the OEM's mean bound
+with the inputs' noise carried in (``oem(..., input_noise="estimate")``, the levels read off each
+draw: the bound whose premise the twin's noisy inputs meet; benchmarks/README.md, "The
+output-error method on the twin"). ``--jobs J`` runs the draws in J processes (each draw is a
+function of its seed: the same numbers).
 
 **Speed** (``--speed``): a training of ``--oe-iterations`` (3000) SCG iterations, ``--seeds``
 networks, on the paper's Ail1 and Rud1 records (``--attas DIR``, default ``../shared/data/attas``)
@@ -26,7 +30,7 @@ chunk program's memory (XLA's analysis) and the process's peak resident memory, 
 ``jax.checkpoint`` (``--no-checkpoint`` adds the run without), and the load average.
 
     python -m benchmarks.bench_neural_oem [--draws K] [--seeds S] [--iterations N]
-        [--oe-iterations M] [-o OUT.json]
+        [--oe-iterations M] [--jobs J] [-o OUT.json]
     python -m benchmarks.bench_neural_oem --speed [--attas DIR] [--oe-iterations 3000]
 
 The speed part is also ``python -m benchmarks --only neural_oem`` (``run(quick)``); the twin part
@@ -80,7 +84,7 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
     raw = simulate_flight(ATTAS, seed=seed, **({} if noise else {"noise": None}))
     coef = coefficients_from_raw(raw, ATTAS, chain="paper")
     of = measured_states_flight(raw, coef, ATTAS)
-    oem_res, segs = fit_lateral_6dof(of, ATTAS)
+    oem_res, segs = fit_lateral_6dof(of, ATTAS, input_noise="estimate")
     e = eem_table(eem(coef))["EEM"]
     start = fit_flight(coef, fit_config)
     chain = method_tables(start.model, start.X, start.Y, methods=("PDM",))["PDM"]
@@ -91,6 +95,7 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
         "neural OE": [neural[k]["avg"] for k in keys], "OEM": [oem_res.estimates[k] for k in keys],
         "chain PDM": [chain[k]["avg"] for k in keys], "EEM": [e[k]["avg"] for k in keys],
         "oem_crb": [oem_res.crb[k] for k in keys],
+        "oem_crb_input_noise": [oem_res.crb_input_noise[k] for k in keys],
         "oe_status": res.status.tolist(), "oe_cost": res.cost.tolist(),
         "oe_iterations": res.iterations.tolist(),
         "oe_start_cost": res.start_cost.tolist(), "oe_seconds_per_iteration": res.seconds_per_iteration,
@@ -98,8 +103,15 @@ def one_draw(seed: int, keys, fit_config: FitConfig, oe_config: NeuralOemConfig,
     }
 
 
+def _draw_job(args):
+    """One draw in a worker process (``--jobs``): the same function, the same numbers."""
+    jax.config.update("jax_enable_x64", True)
+    return one_draw(*args)
+
+
 def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterations: int = 300,
-             log=print, oe_method: str = "scg", ay: str = "cg", oe_tol: float | None = None) -> dict:
+             log=print, oe_method: str = "scg", ay: str = "cg", oe_tol: float | None = None,
+             jobs: int = 1) -> dict:
     t0 = time.perf_counter()
     truth = simulate_flight(ATTAS, seed=0, noise=None).meta["truth"]
     keys = [k for k in truth if k[:2] in ("CY", "Cl", "Cn") and abs(truth[k]) >= 0.04]
@@ -107,27 +119,49 @@ def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterati
     fc = FitConfig(iterations=iterations, seeds=seeds)
     oc = NeuralOemConfig(iterations=oe_iterations, method=oe_method, ay=ay,
                          **({} if oe_tol is None else {"tol": oe_tol}))
-    rows = []
-    for r in range(draws):
-        rows.append(one_draw(r, keys, fc, oc))
-        log(f"  draw {r + 1}/{draws} done ({time.perf_counter() - t0:.0f} s; output error "
-            f"{rows[-1]['oe_seconds_per_iteration'] * 1e3:.0f} ms/iteration, status "
-            f"{rows[-1]['oe_status']}, iterations {rows[-1]['oe_iterations']})")
+    def done(r, row, n):
+        log(f"  draw {r + 1} done, {n}/{draws} ({time.perf_counter() - t0:.0f} s; output error "
+            f"{row['oe_seconds_per_iteration'] * 1e3:.0f} ms/iteration, status "
+            f"{row['oe_status']}, iterations {row['oe_iterations']})")
+
+    if jobs > 1:  # each draw is a function of its seed: the rows do not depend on the jobs
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        by_draw = {}
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
+            futs = {ex.submit(_draw_job, (r, keys, fc, oc)): r for r in range(draws)}
+            for fut in cf.as_completed(futs):
+                by_draw[futs[fut]] = fut.result()
+                done(futs[fut], by_draw[futs[fut]], len(by_draw))
+        rows = [by_draw[r] for r in range(draws)]
+    else:
+        rows = []
+        for r in range(draws):
+            rows.append(one_draw(r, keys, fc, oc))
+            done(r, rows[-1], r + 1)
     crb = np.mean([x["oem_crb"] for x in rows], axis=0)
+    crb_in = np.mean([x["oem_crb_input_noise"] for x in rows], axis=0)
     out = {"keys": keys, "truth": dict(zip(keys, T)), "draws": draws, "network_seeds": seeds,
            "iterations": iterations, "oe_iterations": oe_iterations, "oe_method": oe_method, "ay": ay,
-           "oe_tol": oe_tol,
+           "oe_tol": oe_tol, "jobs": jobs,
            "oe_iterations_run": [x["oe_iterations"] for x in rows],
            "summary": {m: _summary([x[m] for x in rows], T, crb) for m in METHODS},
            "oem_crb_pct": (100 * crb / np.abs(T)).tolist(),
+           "oem_crb_input_noise_pct": (100 * crb_in / np.abs(T)).tolist(),
            "oe_status": [x["oe_status"] for x in rows], "oem_status": [x["oem_status"] for x in rows],
            "oe_cost": [x["oe_cost"] for x in rows], "oe_start_cost": [x["oe_start_cost"] for x in rows],
            "draw_estimates": {m: [x[m] for x in rows] for m in METHODS},
            "oe_seconds_per_iteration": [x["oe_seconds_per_iteration"] for x in rows],
            "load_average_at_end": list(os.getloadavg())}
     s = out["summary"]["neural OE"]
+    sd = np.asarray(s["scatter_pct"]) / 100 * np.abs(T)
+    out["scatter_over_oem_crb_input_noise"] = {
+        m: (np.asarray(out["summary"][m]["scatter_pct"]) / 100 * np.abs(T) / crb_in).tolist()
+        for m in ("neural OE", "OEM")}
     out["aims"] = {"bias_within_0.3pct": [abs(b) <= BIAS_AIM_PCT for b in s["bias_pct"]],
-                   "scatter_within_1.3_crb": [x <= SCATTER_AIM for x in s["scatter_over_oem_crb"]]}
+                   "scatter_within_1.3_crb": [x <= SCATTER_AIM for x in s["scatter_over_oem_crb"]],
+                   "scatter_within_1.3_crb_input_noise": [bool(x <= SCATTER_AIM) for x in sd / crb_in]}
     out["seconds"] = time.perf_counter() - t0
     return out
 
@@ -139,7 +173,9 @@ def markdown_twin(r: dict) -> str:
            f"--iterations {r['iterations']} --oe-iterations {r['oe_iterations']}"
            + ("" if meth == "scg" else f" --oe-method {meth}")
            + (" --ay sensor" if r.get("ay") == "sensor" else "")
-           + (f" --oe-tol {r['oe_tol']:g}" if r.get("oe_tol") is not None else ""))
+           + (f" --oe-tol {r['oe_tol']:g}" if r.get("oe_tol") is not None else "")
+           + (f" --jobs {r['jobs']}" if r.get("jobs", 1) > 1 else ""))
+    inb = r.get("oem_crb_input_noise_pct")
     what = ("SCG iterations of output error" if meth == "scg" else
             f"at most that many {meth} iterations of output error (run: "
             f"{', '.join(str(i) for x in r['oe_iterations_run'] for i in x)}; status "
@@ -153,19 +189,27 @@ def markdown_twin(r: dict) -> str:
              f"all % of the truth. Command: `{cmd}` ({r['seconds']:.0f} s, load average at the end "
              f"{r['load_average_at_end'][0]:.1f} on 2 cores).", "",
              "| derivative | truth | " + " | ".join(f"{m} bias % | {m} scatter %" for m in METHODS)
-             + " | OEM CRB % | neural OE scatter / OEM CRB |",
-             "|---|---:|" + "---:|" * (2 * len(METHODS) + 2)]
+             + " | OEM CRB % | neural OE scatter / OEM CRB |"
+             + (" OEM bound with input noise % | neural OE scatter / that bound | OEM scatter / "
+                "that bound |" if inb else ""),
+             "|---|---:|" + "---:|" * (2 * len(METHODS) + 2 + (3 if inb else 0))]
     for i, k in enumerate(keys):
         cells = [k, f"{r['truth'][k]:.4f}"]
         for m in METHODS:
             s = r["summary"][m]
             cells += [f"{s['bias_pct'][i]:+.2f} +- {s['bias_se_pct'][i]:.2f}", f"{s['scatter_pct'][i]:.2f}"]
         cells += [f"{r['oem_crb_pct'][i]:.3f}", f"{r['summary']['neural OE']['scatter_over_oem_crb'][i]:.2f}"]
+        if inb:
+            q = r["scatter_over_oem_crb_input_noise"]
+            cells += [f"{inb[i]:.3f}", f"{q['neural OE'][i]:.2f}", f"{q['OEM'][i]:.2f}"]
         lines.append("| " + " | ".join(cells) + " |")
     a = r["aims"]
     lines += ["", f"Aims (neural OE): mean within {BIAS_AIM_PCT}% of the truth: "
               f"{sum(a['bias_within_0.3pct'])}/{len(keys)}; scatter <= {SCATTER_AIM} x the OEM's mean "
-              f"CRB: {sum(a['scatter_within_1.3_crb'])}/{len(keys)}."]
+              f"CRB: {sum(a['scatter_within_1.3_crb'])}/{len(keys)}"
+              + (f"; scatter <= {SCATTER_AIM} x the OEM's mean bound with input noise: "
+                 f"{sum(a['scatter_within_1.3_crb_input_noise'])}/{len(keys)}" if inb else "")
+              + "."]
     return "\n".join(lines)
 
 
@@ -249,6 +293,8 @@ def main(argv=None) -> int:
     ap.add_argument("--attas", default=None, help="folder of the ATTAS records (--speed)")
     ap.add_argument("--no-checkpoint", action="store_true",
                     help="--speed: also time the run without jax.checkpoint")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="twin: noise draws run in this many processes at once (the same numbers)")
     ap.add_argument("-o", "--output", help="write every number to this JSON file")
     a = ap.parse_args(argv)
     err = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
@@ -257,12 +303,12 @@ def main(argv=None) -> int:
         res = run_speed(attas, a.seeds, a.iterations, a.oe_iterations or 3000, a.no_checkpoint, log=err)
         md = markdown_speed(res)
     else:
-        if a.draws < 2 or a.seeds < 1 or a.iterations < 1:
-            print("bench_neural_oem: --draws must be at least 2, --seeds, --iterations positive",
-                  file=sys.stderr)
+        if a.draws < 2 or a.seeds < 1 or a.iterations < 1 or a.jobs < 1:
+            print("bench_neural_oem: --draws must be at least 2, --seeds, --iterations, --jobs "
+                  "positive", file=sys.stderr)
             return 2
         res = run_twin(a.draws, a.seeds, a.iterations, a.oe_iterations or 300, log=err,
-                       oe_method=a.oe_method, ay=a.ay, oe_tol=a.oe_tol)
+                       oe_method=a.oe_method, ay=a.ay, oe_tol=a.oe_tol, jobs=a.jobs)
         md = markdown_twin(res)
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if a.output:
