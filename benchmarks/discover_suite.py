@@ -25,7 +25,7 @@ A run passes when it names the hidden term in its form and nothing else, and for
 the true knot lies in the interval the report gives (between the flown levels that bracket it).
 
     python benchmarks/discover_suite.py --grid stall [--iterations N] [--seeds S]
-        [--noise-seeds K] [-o benchmarks/results/discover_stall.json]
+        [--noise-seeds K] [--states] [-o benchmarks/results/discover_stall.json]
 
 runs the hidden stall instead: the quasi-steady stall approach
 (:func:`aeroderiv_jax.sim._manoeuvres.stall_approach`, from 90 m/s) with a Kirchhoff flow
@@ -33,7 +33,11 @@ separation on CL, Cm and CD (alpha* = 16 deg, a1 = 26 /rad, tau2 = 0.9 s, tau1 =
 clean control (the same manoeuvre, no separation), 5% coefficient noise white and tau = 0.5 s,
 the workflow on CL and Cm (no aircraft). A run passes when it names flow separation with alpha*
 within 0.5 deg and tau2 within 25%, no other term in CL or Cm, and the CL and Cm gaps shrink by
-at least 60% (the clean control: nothing named).
+at least 60% (the clean control: nothing named). With ``--states`` the workflow also gets the
+ATTAS aircraft and the flight white sensor noise on alpha, q, theta at the twin's levels
+(``ATTAS_NOISE``), alpha then Spencer-smoothed as the coefficient chain smooths it: the states are simulated with the measured controls (the separation at the
+simulated alpha) and the output-error refit estimates the separation's shape with the other
+parameters; the table gives the state gaps (baseline, named effects, refit) and that shape.
 
     python benchmarks/discover_suite.py --real ../shared/data/attas/fAttas_qst01.asc
         [-o benchmarks/results/qst01]
@@ -224,12 +228,24 @@ def stall_flight(on: bool):
                            name="stall" if on else "stall-clean")
 
 
-def run_stall(flight, on, frac, tau, seed, cfg):
-    from aeroderiv_jax.sim import add_coefficient_noise
+#: --states: white sensor noise on the simulated states, the twin's levels (ATTAS_NOISE)
+STALL_STATE_NOISE = {"alpha": "alpha_nb", "q": "q", "theta": "theta"}
+
+
+def run_stall(flight, on, frac, tau, seed, cfg, states=False):
+    from aeroderiv_jax.sim import ATTAS_NOISE, add_coefficient_noise
 
     g = add_coefficient_noise(flight, frac, seed=seed, tau=tau, names=("CL", "Cm", "CD"))
+    if states:  # the chain smooths alpha (Spencer) and reads the rates and attitudes raw
+        from aeroderiv_jax.flight import smooth
+
+        rng = np.random.default_rng(1000 + seed)
+        noisy = {s: np.asarray(g[s]) + ATTAS_NOISE.std[k] * rng.standard_normal(g.n_samples)
+                 for s, k in STALL_STATE_NOISE.items()}
+        noisy["alpha"] = smooth(noisy["alpha"], g.segments)
+        g = g.with_channels(**noisy)
     t0 = time.perf_counter()
-    res = discover(g, outputs=("CL", "Cm"), config=cfg)
+    res = discover(g, ATTAS if states else None, outputs=("CL", "Cm"), config=cfg)
     wall = time.perf_counter() - t0
     named = [e["name"] for e in res.refit.effects]
     gap = {c: res.refit.gap[c] for c in ("CL", "Cm")}
@@ -248,6 +264,14 @@ def run_stall(flight, on, frac, tau, seed, cfg):
         ok = ok and all(gap[c]["after"] <= 0.4 * gap[c]["before"] for c in gap)
     else:
         ok = named == []
+    if states:
+        row["state_gap"] = {s: res.refit.gap[s] for s in ("alpha", "q", "theta")}
+        o = res.oem_report() or {}
+        row["oem"] = {"status": o.get("status"), "success": o.get("success"),
+                      "reason": o.get("reason"), "gap": {s: (o.get("gap") or {}).get(s)
+                                                         for s in ("alpha", "q", "theta")},
+                      "separation": {r["name"]: r["output_error"] for r in o.get("parameters", [])
+                                     if r["coefficient"] == "separation"}}
     row["pass"] = bool(ok)
     return row
 
@@ -261,7 +285,7 @@ def main_stall(args):
         flight = stall_flight(on)
         for seed in range(1, args.noise_seeds + 1):
             for tau in (0.0, 0.5):
-                row = run_stall(flight, on, 0.05, tau, seed, cfg)
+                row = run_stall(flight, on, 0.05, tau, seed, cfg, states=args.states)
                 rows.append(row)
                 print(f"{row['effect']:>11} 5% tau={tau:.1f} seed={seed}: named {row['named']} "
                       f"alpha*={row.get('alpha_star_deg', float('nan')):.2f} deg "
@@ -286,6 +310,32 @@ def main_stall(args):
         print(f"| {r['effect']} (seed {r['seed']}) | {noise} | {', '.join(r['named']) or 'nothing'} "
               f"| {r.get('alpha_star_deg', float('nan')):.2f} | {r.get('tau2', float('nan')):.3f} "
               f"| {gaps[0]} | {gaps[1]} | {'yes' if r['pass'] else 'NO'} |")
+    if args.states:
+        print("\nStates (alpha, q, theta with the twin's white sensor noise), simulated with the "
+              "measured controls: RMS gap of the baseline, of the model with the named effects "
+              "(equation error), and of the output-error refit; the refit's separation shape "
+              "(estimate +- coloured CRB):\n")
+        print("| flight | noise | alpha gap (deg) | q gap (deg/s) | theta gap (deg) | refit | "
+              "alpha* (deg) | a1 (1/rad) | tau2 (s) |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            noise = "5% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
+            o = r["oem"]
+            cells = []
+            for st in ("alpha", "q", "theta"):
+                g, og = r["state_gap"][st], o["gap"][st]
+                cells.append(" -> ".join(f"{math.degrees(v):.3g}" if v is not None else "n/a"
+                                         for v in (g["before"], g["after"], og)))
+            sep = o["separation"]
+
+            def pe(n, scale=1.0):
+                v = sep.get(n)
+                return "-" if v is None else f"{scale * v['estimate']:.4g} +- {scale * v['crb_colored']:.2g}"
+
+            print(f"| {r['effect']} (seed {r['seed']}) | {noise} | " + " | ".join(cells)
+                  + f" | {o['status']}{'' if o['success'] else ' (not a success)'} | "
+                  f"{pe('separation_alpha_star', 180 / math.pi)} | {pe('separation_a1')} | "
+                  f"{pe('separation_tau2')} |")
     print(f"\nall {sum(r['pass'] for r in rows)}/{len(rows)} runs pass; {total:.0f} s")
     return 0 if all(r["pass"] for r in rows) else 1
 
@@ -324,6 +374,9 @@ def main(argv=None):
     ap.add_argument("--noise-seeds", type=int, default=1, help="noise seeds per form-grid flight")
     ap.add_argument("--clean-seeds", type=int, default=3, help="noise seeds of the clean control")
     ap.add_argument("--iterations", type=int, default=DiscoverConfig().iterations)
+    ap.add_argument("--states", action="store_true",
+                    help="--grid stall: with the ATTAS aircraft, sensor noise on alpha, q, theta; "
+                    "the states simulated and the output-error refit reported")
     ap.add_argument("-o", "--output", default=None)
     ap.add_argument("--real", metavar="FILE.asc", help="run on a real ATTAS record instead")
     args = ap.parse_args(argv)
@@ -358,6 +411,32 @@ def main(argv=None):
     atomic_write_json(Path(args.output), out)
     print()
     print(markdown(rows))
+    if args.states:
+        print("\nStates (alpha, q, theta with the twin's white sensor noise), simulated with the "
+              "measured controls: RMS gap of the baseline, of the model with the named effects "
+              "(equation error), and of the output-error refit; the refit's separation shape "
+              "(estimate +- coloured CRB):\n")
+        print("| flight | noise | alpha gap (deg) | q gap (deg/s) | theta gap (deg) | refit | "
+              "alpha* (deg) | a1 (1/rad) | tau2 (s) |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            noise = "5% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
+            o = r["oem"]
+            cells = []
+            for st in ("alpha", "q", "theta"):
+                g, og = r["state_gap"][st], o["gap"][st]
+                cells.append(" -> ".join(f"{math.degrees(v):.3g}" if v is not None else "n/a"
+                                         for v in (g["before"], g["after"], og)))
+            sep = o["separation"]
+
+            def pe(n, scale=1.0):
+                v = sep.get(n)
+                return "-" if v is None else f"{scale * v['estimate']:.4g} +- {scale * v['crb_colored']:.2g}"
+
+            print(f"| {r['effect']} (seed {r['seed']}) | {noise} | " + " | ".join(cells)
+                  + f" | {o['status']}{'' if o['success'] else ' (not a success)'} | "
+                  f"{pe('separation_alpha_star', 180 / math.pi)} | {pe('separation_a1')} | "
+                  f"{pe('separation_tau2')} |")
     print(f"\nall {sum(r['pass'] for r in rows)}/{len(rows)} runs pass; {total:.0f} s")
     return 0 if all(r["pass"] for r in rows) else 1
 

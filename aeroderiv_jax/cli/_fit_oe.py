@@ -148,10 +148,10 @@ def run_output_error(args) -> int:
     from ..aircraft import ATTAS
     from ..derivs import truth_table
     from ..eem import eem, eem_table
-    from ..fitting import FitConfig, fit_flight, parse_arch
+    from ..fitting import FitConfig, parse_arch
     from ..flight import read_csv
-    from ..neural_oem import NeuralOemConfig, hfb320_coefficients, neural_oem_tables
-    from ..neural_oem import train_output_error
+    from ..neural_oem import NeuralOemConfig, hfb320_coefficients
+    from ..neural_oem._fit import _fit_and_train
     from ..oem import hfb320_data, lateral_6dof_data
     from ..report import table2_markdown
     from ..report._fit_files import _train_record, interrupted_note, was_interrupted
@@ -193,15 +193,13 @@ def run_output_error(args) -> int:
           f"{args.method} on the coefficients for {args.iterations} iterations, then output error "
           f"in {eq.label} ({args.oe_method}, {args.oe_iterations} iterations) on {len(data.z)} "
           f"segment(s), {n} samples", flush=True)
-    start = fit_flight(coef, config, progress=True, dtype=jnp.float64)
-    if was_interrupted(start.train.status):
-        raise KeyboardInterrupt  # before any output-error result: nothing is written
-    res = train_output_error(start.model, data, aircraft, oe_config, progress=True,
-                             equations=eq.name)
-    tables = neural_oem_tables(res)
-    start_tables = neural_oem_tables(res, model=res.start)
+    # the library's steps (a Ctrl-C in the coefficient fit raises KeyboardInterrupt: nothing
+    # is written)
+    fitted = _fit_and_train(eq.name, coef, data, aircraft, config, oe_config, segments,
+                            progress=True, dtype=jnp.float64)
+    start, res, tables = fitted.start, fitted.result, fitted.tables
     results = {"PDM": tables["PDM"], "PDM_seeds": tables["PDM_seeds"],
-               "PDM_coefficients": start_tables["PDM"],
+               "PDM_coefficients": tables["PDM_start"],
                "EEM": (_longitudinal_eem(coef, eq) if longitudinal
                        else eem_table(eem(flight, outputs, inputs))["EEM"])}
     truth = flight.meta.get("truth")

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from ..aircraft import ATTAS, Aircraft
 from ..fitting import FitConfig, fit_flight
 from ..oem._lateral6 import lateral_6dof_data
@@ -59,11 +61,18 @@ def fit_output_error(coefficients, flight=None, aircraft: Aircraft = ATTAS, *,
 
 
 def _fit_and_train(equations: str, coefficients, data, aircraft, fit_config, config, segments,
-                   progress) -> NeuralOemFit:
-    """Steps 1-3 of the module docstring in ``equations`` (checked data in hand)."""
+                   progress, dtype=None) -> NeuralOemFit:
+    """Steps 1-3 of the module docstring in ``equations`` (checked data in hand; ``dtype`` as
+    :func:`~aeroderiv_jax.fitting.fit_flight`'s). A coefficient fit stopped by Ctrl-C raises
+    KeyboardInterrupt: no output-error training starts from a cut-short start (a Ctrl-C during
+    the output-error training ends it with the INTERRUPTED status, as every training does)."""
+    from ..train import Status
+
     eq = EQUATIONS[equations]
     fc = (fit_config or FitConfig()).replace(inputs=eq.inputs, outputs=eq.outputs)
-    start = fit_flight(coefficients, fc, progress=progress)
+    start = fit_flight(coefficients, fc, progress=progress, dtype=dtype)
+    if (np.asarray(start.train.status) == int(Status.INTERRUPTED)).any():
+        raise KeyboardInterrupt("the coefficient fit was interrupted: no output-error training")
     res = train_output_error(start.model, data, aircraft, config, progress=progress,
                              equations=equations)
     tables = neural_oem_tables(res)
