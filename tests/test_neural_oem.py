@@ -349,3 +349,29 @@ def test_cli_oe_tol_only_with_gauss_newton(tmp_path, twin, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--oe-tol" in err[0] and "gauss-newton" in err[0], err
         assert not (tmp_path / "o").exists()
+
+
+def test_an_interrupted_coefficient_fit_stops_before_the_output_error_training(monkeypatch):
+    """A Ctrl-C during the coefficient fit (a member ending INTERRUPTED) raises
+    KeyboardInterrupt in the library's steps, so no output-error training starts from a
+    cut-short start and the CLI writes nothing; a start that ran to its end goes on."""
+    from types import SimpleNamespace
+
+    from aeroderiv_jax.neural_oem import _fit as F
+    from aeroderiv_jax.train import Status
+
+    calls = []
+
+    def start(status):
+        return lambda *a, **k: SimpleNamespace(train=SimpleNamespace(status=np.array(status)),
+                                               model=None)
+
+    monkeypatch.setattr(F, "train_output_error", lambda *a, **k: calls.append("oe") or 0 / 0)
+    monkeypatch.setattr(F, "fit_flight", start([[int(Status.MAX_STEPS), int(Status.INTERRUPTED)]]))
+    with pytest.raises(KeyboardInterrupt, match="coefficient fit was interrupted"):
+        F._fit_and_train("lateral_6dof", None, None, None, None, F.NeuralOemConfig(), None, False)
+    assert calls == []
+    monkeypatch.setattr(F, "fit_flight", start([[int(Status.MAX_STEPS), int(Status.CONVERGED)]]))
+    with pytest.raises(ZeroDivisionError):  # it went on to the (stubbed) output-error training
+        F._fit_and_train("lateral_6dof", None, None, None, None, F.NeuralOemConfig(), None, False)
+    assert calls == ["oe"]
