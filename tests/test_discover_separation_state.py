@@ -18,15 +18,18 @@ from aeroderiv_jax.sim._manoeuvres import stall_approach
 D = math.pi / 180
 TRUTH = {"alpha_star": 16.0 * D, "a1": 26.0, "tau2": 0.9, "tau1": 0.0}
 AMPLITUDES = {"CL": 5.226, "Cm": -0.04}
+#: the flight's separation acts on CD too (the discovery suite's stall flight); V is measured in
+#: the simulation of alpha, q, theta, so the model needs no drag
+FLIGHT_AMPLITUDES = {**AMPLITUDES, "CD": 0.1}
 _CACHE = {}
 
 
 def _flight():
     """The noise-free quasi-steady stall approach (beyond alpha* and back) with the separation
-    hidden in CL and Cm."""
+    hidden in CL, Cm and CD."""
     if "f" not in _CACHE:
         terms = [{"coefficient": c, "kind": "separation", "value": v, "parameters": dict(TRUTH)}
-                 for c, v in AMPLITUDES.items()]
+                 for c, v in FLIGHT_AMPLITUDES.items()]
         _CACHE["f"] = simulate_flight(noise=None, manoeuvres=[stall_approach()],
                                       extra_terms=terms, V=90.0, name="stall")
     return _CACHE["f"]
@@ -153,3 +156,40 @@ def test_oem_refit_estimates_the_separation_shape_against_the_states():
     for s in ("alpha", "q", "theta"):
         g0 = float(np.sqrt(np.mean((f[s] - start[s]) ** 2)))
         assert r["gap"][s] < 0.5 * g0, (s, r["gap"][s], g0)
+
+
+@pytest.mark.slow
+def test_discover_with_the_aircraft_refits_the_separation_against_the_states():
+    """discover() with the aircraft on the hidden stall (5% white coefficient noise; the twin's
+    sensor noise on alpha, Spencer-smoothed as the chain does, on q and theta raw): it names the
+    separation, its simulation with the named effects closes most of the state gap, and the
+    output-error refit's separation shape (rows "separation" in report.json and report.md) is
+    within 4 coloured bounds of the truth with a smaller state gap still."""
+    from aeroderiv_jax.discover import DiscoverConfig, discover, report_markdown
+    from aeroderiv_jax.flight import smooth
+    from aeroderiv_jax.sim import ATTAS_NOISE, add_coefficient_noise
+
+    g = add_coefficient_noise(_flight(), 0.05, seed=1, names=("CL", "Cm", "CD"))
+    rng = np.random.default_rng(1001)
+    noisy = {s: np.asarray(g[s]) + ATTAS_NOISE.std[k] * rng.standard_normal(g.n_samples)
+             for s, k in (("alpha", "alpha_nb"), ("q", "q"), ("theta", "theta"))}
+    noisy["alpha"] = smooth(noisy["alpha"], g.segments)
+    g = g.with_channels(**noisy)
+    res = discover(g, ATTAS, outputs=("CL", "Cm"),
+                   config=DiscoverConfig(iterations=300, seeds=1, arch="per_output:8,8"))
+    assert [e["name"] for e in res.refit.effects] == ["CL_separation", "Cm_separation"]
+    rep = res.report()
+    o = rep["oem"]
+    assert o["success"], o.get("reason")
+    rows = {r["name"]: r for r in o["parameters"] if r["coefficient"] == "separation"}
+    assert set(rows) == {"separation_alpha_star", "separation_a1", "separation_tau2"}
+    for k in ("alpha_star", "a1", "tau2"):
+        oe = rows["separation_" + k]["output_error"]
+        assert abs(oe["estimate"] - TRUTH[k]) <= 4 * oe["crb_colored"], (k, oe)
+        assert o["separation"][k] == oe["estimate"]
+    for s in ("alpha", "q", "theta"):
+        gap = rep["gap"][s]
+        assert gap["after"] < 0.05 * gap["before"], (s, gap)
+        assert o["gap"][s] < gap["after"], (s, o["gap"][s], gap)
+    md = report_markdown(res)
+    assert "| separation_alpha_star |" in md and "estimates the shape" in md
