@@ -155,13 +155,13 @@ def run_twin(draws: int = 12, seeds: int = 1, iterations: int = 3000, oe_iterati
            "oe_seconds_per_iteration": [x["oe_seconds_per_iteration"] for x in rows],
            "load_average_at_end": list(os.getloadavg())}
     s = out["summary"]["neural OE"]
-    sd = np.asarray(s["scatter_pct"]) / 100 * np.abs(T)
-    out["scatter_over_oem_crb_input_noise"] = {
-        m: (np.asarray(out["summary"][m]["scatter_pct"]) / 100 * np.abs(T) / crb_in).tolist()
-        for m in ("neural OE", "OEM")}
+    ratio_in = {m: np.asarray(out["summary"][m]["scatter_pct"]) / 100 * np.abs(T) / crb_in
+                for m in ("neural OE", "OEM")}
+    out["scatter_over_oem_crb_input_noise"] = {m: v.tolist() for m, v in ratio_in.items()}
     out["aims"] = {"bias_within_0.3pct": [abs(b) <= BIAS_AIM_PCT for b in s["bias_pct"]],
                    "scatter_within_1.3_crb": [x <= SCATTER_AIM for x in s["scatter_over_oem_crb"]],
-                   "scatter_within_1.3_crb_input_noise": [bool(x <= SCATTER_AIM) for x in sd / crb_in]}
+                   "scatter_within_1.3_crb_input_noise": [bool(x <= SCATTER_AIM)
+                                                          for x in ratio_in["neural OE"]]}
     out["seconds"] = time.perf_counter() - t0
     return out
 
@@ -311,6 +311,8 @@ def main(argv=None) -> int:
                        oe_method=a.oe_method, ay=a.ay, oe_tol=a.oe_tol, jobs=a.jobs)
         md = markdown_twin(res)
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if getattr(a, "jobs", 1) > 1:  # the largest worker (each draw runs in one)
+        res["peak_rss_mib_workers"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     if a.output:
         from aeroderiv_jax._io import atomic_write_json, provenance
 

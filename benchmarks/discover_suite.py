@@ -35,8 +35,9 @@ the workflow on CL and Cm (no aircraft). A run passes when it names flow separat
 within 0.5 deg and tau2 within 25%, no other term in CL or Cm, and the CL and Cm gaps shrink by
 at least 60% (the clean control: nothing named). With ``--states`` the workflow also gets the
 ATTAS aircraft and the flight white sensor noise on alpha, q, theta at the twin's levels
-(``ATTAS_NOISE``), alpha then Spencer-smoothed as the coefficient chain smooths it: the states are simulated with the measured controls (the separation at the
-simulated alpha) and the output-error refit estimates the separation's shape with the other
+(``ATTAS_NOISE``), alpha then Spencer-smoothed as the coefficient chain smooths it: the states
+are simulated with the measured controls (the separation at the simulated alpha) and the
+output-error refit estimates the separation's shape with the other
 parameters; the table gives the state gaps (baseline, named effects, refit) and that shape.
 
     python benchmarks/discover_suite.py --real ../shared/data/attas/fAttas_qst01.asc
@@ -311,31 +312,7 @@ def main_stall(args):
               f"| {r.get('alpha_star_deg', float('nan')):.2f} | {r.get('tau2', float('nan')):.3f} "
               f"| {gaps[0]} | {gaps[1]} | {'yes' if r['pass'] else 'NO'} |")
     if args.states:
-        print("\nStates (alpha, q, theta with the twin's white sensor noise), simulated with the "
-              "measured controls: RMS gap of the baseline, of the model with the named effects "
-              "(equation error), and of the output-error refit; the refit's separation shape "
-              "(estimate +- coloured CRB):\n")
-        print("| flight | noise | alpha gap (deg) | q gap (deg/s) | theta gap (deg) | refit | "
-              "alpha* (deg) | a1 (1/rad) | tau2 (s) |")
-        print("|---|---|---|---|---|---|---|---|---|")
-        for r in rows:
-            noise = "5% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
-            o = r["oem"]
-            cells = []
-            for st in ("alpha", "q", "theta"):
-                g, og = r["state_gap"][st], o["gap"][st]
-                cells.append(" -> ".join(f"{math.degrees(v):.3g}" if v is not None else "n/a"
-                                         for v in (g["before"], g["after"], og)))
-            sep = o["separation"]
-
-            def pe(n, scale=1.0):
-                v = sep.get(n)
-                return "-" if v is None else f"{scale * v['estimate']:.4g} +- {scale * v['crb_colored']:.2g}"
-
-            print(f"| {r['effect']} (seed {r['seed']}) | {noise} | " + " | ".join(cells)
-                  + f" | {o['status']}{'' if o['success'] else ' (not a success)'} | "
-                  f"{pe('separation_alpha_star', 180 / math.pi)} | {pe('separation_a1')} | "
-                  f"{pe('separation_tau2')} |")
+        print(states_markdown(rows))
     print(f"\nall {sum(r['pass'] for r in rows)}/{len(rows)} runs pass; {total:.0f} s")
     return 0 if all(r["pass"] for r in rows) else 1
 
@@ -384,6 +361,9 @@ def main(argv=None):
         return run_real(args.real, args.output or "benchmarks/results/qst01", args.iterations)
     if args.grid == "forms":
         return main_forms(args)
+    if args.states and args.grid != "stall":
+        print("discover_suite: --states goes with --grid stall", file=sys.stderr)
+        return 2
     if args.grid == "stall":
         return main_stall(args)
     args.output = args.output or "benchmarks/results/discover_suite.json"
@@ -411,34 +391,40 @@ def main(argv=None):
     atomic_write_json(Path(args.output), out)
     print()
     print(markdown(rows))
-    if args.states:
-        print("\nStates (alpha, q, theta with the twin's white sensor noise), simulated with the "
-              "measured controls: RMS gap of the baseline, of the model with the named effects "
-              "(equation error), and of the output-error refit; the refit's separation shape "
-              "(estimate +- coloured CRB):\n")
-        print("| flight | noise | alpha gap (deg) | q gap (deg/s) | theta gap (deg) | refit | "
-              "alpha* (deg) | a1 (1/rad) | tau2 (s) |")
-        print("|---|---|---|---|---|---|---|---|---|")
-        for r in rows:
-            noise = "5% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
-            o = r["oem"]
-            cells = []
-            for st in ("alpha", "q", "theta"):
-                g, og = r["state_gap"][st], o["gap"][st]
-                cells.append(" -> ".join(f"{math.degrees(v):.3g}" if v is not None else "n/a"
-                                         for v in (g["before"], g["after"], og)))
-            sep = o["separation"]
-
-            def pe(n, scale=1.0):
-                v = sep.get(n)
-                return "-" if v is None else f"{scale * v['estimate']:.4g} +- {scale * v['crb_colored']:.2g}"
-
-            print(f"| {r['effect']} (seed {r['seed']}) | {noise} | " + " | ".join(cells)
-                  + f" | {o['status']}{'' if o['success'] else ' (not a success)'} | "
-                  f"{pe('separation_alpha_star', 180 / math.pi)} | {pe('separation_a1')} | "
-                  f"{pe('separation_tau2')} |")
     print(f"\nall {sum(r['pass'] for r in rows)}/{len(rows)} runs pass; {total:.0f} s")
     return 0 if all(r["pass"] for r in rows) else 1
+
+
+def states_markdown(rows) -> str:
+    """The --states table of the stall grid: state gaps and the refit's separation shape."""
+    lines = ["", "States (alpha, q, theta with the twin's white sensor noise), simulated with the "
+             "measured controls: RMS gap of the baseline, of the model with the named effects "
+             "(equation error), and of the output-error refit; the refit's separation shape "
+             "(estimate +- coloured CRB):", "",
+             "| flight | noise | alpha gap (deg) | q gap (deg/s) | theta gap (deg) | refit | "
+             "alpha* (deg) | a1 (1/rad) | tau2 (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        noise = "5% " + ("white" if r["tau"] == 0 else f"tau {r['tau']} s")
+        o = r["oem"]
+        cells = []
+        for st in ("alpha", "q", "theta"):
+            g, og = r["state_gap"][st], o["gap"][st]
+            cells.append(" -> ".join(f"{math.degrees(v):.3g}" if v is not None else "n/a"
+                                     for v in (g["before"], g["after"], og)))
+        sep = o["separation"]
+
+        def pe(n, scale=1.0):
+            v = sep.get(n)
+            if v is None:
+                return "-"
+            return f"{scale * v['estimate']:.4g} +- {scale * v['crb_colored']:.2g}"
+
+        lines.append(f"| {r['effect']} (seed {r['seed']}) | {noise} | " + " | ".join(cells)
+                     + f" | {o['status']}{'' if o['success'] else ' (not a success)'} | "
+                     f"{pe('separation_alpha_star', 180 / math.pi)} | {pe('separation_a1')} | "
+                     f"{pe('separation_tau2')} |")
+    return "\n".join(lines)
 
 
 def markdown(rows) -> str:

@@ -5,6 +5,7 @@ the noise-free stall approach; a measured alpha made noisy, which must not move 
 central differences for the sensitivities through the Newton solve."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -117,15 +118,14 @@ def test_separation_state_sensitivity_against_central_differences():
         np.testing.assert_allclose(J[:, state, k], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
 
 
-@pytest.mark.slow
-def test_oem_refit_estimates_the_separation_shape_against_the_states():
-    """The output-error refit of the true model structure, started from a wrong separation
-    shape (alpha* 0.5 deg high, a1 and tau2 20% low, as the equation-error fit on noisy
-    coefficients might give): 5% white noise on CL, Cm and white sensor noise on alpha, q,
-    theta. The shape and the amplitudes come back within 4 coloured Cramer-Rao bounds of the
-    truth, and the simulated states with the refit are closer to the measured ones than with
-    the start."""
-    from aeroderiv_jax.discover._refit import oem_refit
+WRONG = {"alpha_star": TRUTH["alpha_star"] + 0.5 * D, "a1": 0.8 * TRUTH["a1"],
+         "tau2": 0.8 * TRUTH["tau2"], "tau1": 0.0}
+
+
+def _refit_case(sl=slice(None)):
+    """The true model structure started from the WRONG shape (its equation-error fit) on the
+    stall approach (rows ``sl``) with 5% white noise on CL, Cm and white sensor noise on alpha,
+    q, theta: (flight with the separation channels, fit)."""
     from aeroderiv_jax.discover._workflow import fit_model
     from aeroderiv_jax.sim import add_coefficient_noise
 
@@ -133,14 +133,33 @@ def test_oem_refit_estimates_the_separation_shape_against_the_states():
     rng = np.random.default_rng(5)
     f = f.with_channels(**{s: np.asarray(f[s]) + sd * rng.standard_normal(f.n_samples)
                            for s, sd in (("alpha", 0.05 * D), ("q", 0.1 * D),
-                                         ("theta", 0.05 * D))})
-    wrong = {"alpha_star": TRUTH["alpha_star"] + 0.5 * D, "a1": 0.8 * TRUTH["a1"],
-             "tau2": 0.8 * TRUTH["tau2"], "tau1": 0.0}
-    model, _ = _true_model(wrong)
+                                         ("theta", 0.05 * D))}).select(sl)
+    model, _ = _true_model(WRONG)
     fl = with_separation_channels(f, model)
-    fit = fit_model(model, fl.channels, ("CL", "Cm"), fl.segments)
-    r = oem_refit(fl, fit, ATTAS)
+    return fl, fit_model(model, fl.channels, ("CL", "Cm"), fl.segments)
+
+
+def _windows(flight):
+    from aeroderiv_jax.discover._windows import excess_windows
+
+    def w(residual, sd):
+        return excess_windows(flight.t, residual, flight.segments, window=25, alpha=0.01, sd=sd)
+    return w
+
+
+@pytest.mark.slow
+def test_oem_refit_estimates_the_separation_shape_against_the_states():
+    """The output-error refit from a wrong separation shape (alpha* 0.5 deg high, a1 and tau2
+    20% low, as the equation-error fit on noisy coefficients might give): the shape and the
+    amplitudes come back within 4 coloured Cramer-Rao bounds of the truth, the simulated states
+    with the refit are closer to the measured ones than with the start, and the right model
+    stays within the band that noise and parameter bounds (the shape's included) explain."""
+    from aeroderiv_jax.discover._refit import oem_refit
+
+    fl, fit = _refit_case()
+    r = oem_refit(fl, fit, ATTAS, windows=_windows(fl))
     assert r["success"], r.get("reason")
+    assert r["separation_shape"] == "estimated"
     rows = {row["name"]: row for row in r["parameters"]}
     truth = {"separation_alpha_star": TRUTH["alpha_star"], "separation_a1": TRUTH["a1"],
              "separation_tau2": TRUTH["tau2"], "CL_separation": AMPLITUDES["CL"],
@@ -149,13 +168,70 @@ def test_oem_refit_estimates_the_separation_shape_against_the_states():
         oe = rows[n]["output_error"]
         assert abs(oe["estimate"] - v) <= 4 * oe["crb_colored"], (n, oe, v)
     assert rows["separation_a1"]["coefficient"] == "separation"
-    assert rows["separation_a1"]["equation_error"]["estimate"] == pytest.approx(wrong["a1"])
+    assert rows["separation_a1"]["equation_error"]["estimate"] == pytest.approx(WRONG["a1"])
     assert r["separation"] == {k: rows["separation_" + k]["output_error"]["estimate"]
                                for k in ("alpha_star", "a1", "tau2")}
     start = simulate_model(fl, fit.model, fit.theta, ATTAS)
     for s in ("alpha", "q", "theta"):
-        g0 = float(np.sqrt(np.mean((f[s] - start[s]) ** 2)))
+        g0 = float(np.sqrt(np.mean((fl[s] - start[s]) ** 2)))
         assert r["gap"][s] < 0.5 * g0, (s, r["gap"][s], g0)
+    assert r["window_statistics"].keys() == {"alpha", "q", "theta"}
+    assert r["windows"] == []
+
+
+@pytest.mark.slow
+def test_a_shape_the_flight_cannot_place_is_held(monkeypatch):
+    """Below the stall (alpha under alpha*) the refit holds the separation's shape and says why;
+    a refitted shape that cannot be used (here: forced) makes the refit run again with it held;
+    a CD separation, outside the refit, keeps its shape."""
+    from aeroderiv_jax.discover import _refit as R
+
+    trouble = R._shape_trouble  # the real checks, before the monkeypatch below
+    fl, fit = _refit_case()
+    a = np.asarray(fl["alpha"])
+    below = fl.select(slice(0, int(np.argmax(a > 14 * D))))  # the approach, up to 14 deg
+    assert below.n_samples > 300
+    from aeroderiv_jax.discover._workflow import fit_model
+
+    fit_b = fit_model(fit.model, below.channels, ("CL", "Cm"), below.segments)
+    r = R.oem_refit(below, fit_b, ATTAS)
+    assert r["success"], r.get("reason")
+    assert r["separation_shape"].startswith("held at the equation-error values: the flight has 0 "
+                                            "samples beyond alpha*")
+    assert not [row for row in r["parameters"] if row["coefficient"] == "separation"]
+    assert "separation" not in r and {"alpha", "q", "theta"} <= set(r["gap"])
+    # a shape estimate that cannot be used: the refit runs again with the shape held
+    calls = []
+
+    def forced(flight, res, shape):
+        calls.append(dict(shape))
+        return "is forced out for this test"
+
+    monkeypatch.setattr(R, "_shape_trouble", forced)
+    r2 = R.oem_refit(fl, fit, ATTAS)
+    assert len(calls) == 1 and set(calls[0]) == {"alpha_star", "a1", "tau2"}
+    assert r2["separation_shape"] == ("held at the equation-error values: its estimate is forced "
+                                      "out for this test, so the refit was run again with the "
+                                      "shape held")
+    assert r2["success"] and "separation" not in r2
+    assert not [row for row in r2["parameters"] if row["coefficient"] == "separation"]
+    # _with_shape: CL and Cm take the refitted shape, CD (not in the refit) keeps its own
+    from aeroderiv_jax.discover._terms import separation_regressor as sr
+
+    m = {"CL": [sr("CL", WRONG)], "Cm": [sr("Cm", WRONG)], "CD": [sr("CD", WRONG)]}
+    new = R._with_shape(m, {"alpha_star": 0.3, "a1": 20.0, "tau2": 0.5})
+    assert new["CL"][0].parameter_dict["alpha_star"] == 0.3
+    assert new["Cm"][0].parameter_dict["a1"] == 20.0
+    assert new["CD"][0] == m["CD"][0]
+    # the checks of a refitted shape
+    ok = SimpleNamespace(success=True, verdict="converged")
+    assert trouble(fl, ok, {"alpha_star": 0.28, "a1": 26.0, "tau2": 0.9}) is None
+    assert "range" in trouble(fl, ok, {"alpha_star": 0.28, "a1": -1.0, "tau2": 0.9})
+    assert "outside the flown" in trouble(
+        fl, ok, {"alpha_star": float(a.max()) + 0.1, "a1": 26.0, "tau2": 0.9})
+    assert "not a success" in trouble(
+        fl, SimpleNamespace(success=False, verdict="diverged"),
+        {"alpha_star": 0.28, "a1": 26.0, "tau2": 0.9})
 
 
 @pytest.mark.slow

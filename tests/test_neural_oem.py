@@ -353,8 +353,9 @@ def test_cli_oe_tol_only_with_gauss_newton(tmp_path, twin, capsys):
 
 def test_an_interrupted_coefficient_fit_stops_before_the_output_error_training(monkeypatch):
     """A Ctrl-C during the coefficient fit (a member ending INTERRUPTED) raises
-    KeyboardInterrupt in the library's steps, so no output-error training starts from a
-    cut-short start and the CLI writes nothing; a start that ran to its end goes on."""
+    KeyboardInterrupt in the library's steps (which `aeroderiv fit --by output-error` runs), so
+    no output-error training starts from a cut-short start; a start that ran to its end goes
+    on."""
     from types import SimpleNamespace
 
     from aeroderiv_jax.neural_oem import _fit as F

@@ -71,26 +71,59 @@ SHAPE_PREFIX = "separation_"
 SHAPE_COEFFICIENT = "separation"
 
 
+#: the shape is estimated only where at least this many samples lie beyond alpha_star
+SHAPE_MIN_SAMPLES = 10
+
+
+def shape_identifiable(flight, shape: Mapping) -> tuple[bool, str]:
+    """(estimable, why not): a separation's shape is estimated by the refit only where the flight
+    goes through the stall, i.e. at least :data:`SHAPE_MIN_SAMPLES` samples with alpha beyond
+    alpha_star (X below 1/2); below it the data cannot place alpha_star, a1 and tau2."""
+    n = int(np.count_nonzero(np.asarray(flight["alpha"], float) > shape["alpha_star"]))
+    if n >= SHAPE_MIN_SAMPLES:
+        return True, ""
+    return False, (f"the flight has {n} samples beyond alpha* = "
+                   f"{math.degrees(shape['alpha_star']):.2f} deg (fewer than {SHAPE_MIN_SAMPLES})")
+
+
 def _with_shape(model: Mapping, shape: Mapping) -> dict:
-    """``model`` with the shape of its separation terms that read the simulated alpha replaced
-    (the tau1 = 0 ones; a lagged one keeps its own)."""
+    """``model`` with the shape of the separation terms of its simulated coefficients (CL, Cm)
+    that read the simulated alpha replaced (tau1 = 0; a lagged one keeps its own). A coefficient
+    outside the refit (CD) keeps its equation-error terms, shape included."""
     out = {}
     for c, terms in model.items():
         out[c] = [separation_regressor(t.coefficient, {**t.parameter_dict, **shape})
-                  if isinstance(t, SeparationRegressor) and t.parameter_dict["tau1"] == 0 else t
-                  for t in terms]
+                  if c in ("CL", "Cm") and isinstance(t, SeparationRegressor)
+                  and t.parameter_dict["tau1"] == 0 else t for t in terms]
     return out
+
+
+def _shape_sensitivity(flight, model, theta, shape, aircraft, states):
+    """d state / d (alpha_star, a1, tau2) of the simulation with the refitted model, by central
+    differences ((samples, 7, 3)); the simulation's own sensitivities cover the terms only."""
+    cols = []
+    for k in SHAPE_PARAMETERS:
+        h = 1e-6 * max(abs(shape[k]), 1.0)
+        pm = []
+        for sgn in (1.0, -1.0):
+            m = _sim_model(_with_shape(model, {**shape, k: shape[k] + sgn * h}))
+            sim = simulate_model(flight, m, {c: theta[c] for c in m}, aircraft, check_finite=False)
+            pm.append(np.stack([sim[c] for c in STATES], axis=1))
+        cols.append((pm[0] - pm[1]) / (2 * h))
+    return np.stack(cols, axis=2)
 
 
 def _sim_model(model: Mapping) -> dict:
     return {c: tuple(model[c]) for c in sorted(model) if c in ("CY", "Cl", "Cn", "CL", "Cm")}
 
 
-def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "estimate"):
+def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "estimate",
+                estimate_shape: bool = True):
     """(OemModel, OemData, names): the output-error model of ``model`` (module docstring) on
     ``flight``, started at ``theta`` ({coefficient: estimates in term order}); ``names``: the
     (coefficient, term index, parameter name) of every aerodynamic parameter, and ("separation",
-    shape key, parameter name) of a separation's shape (module docstring)."""
+    shape key, parameter name) of a separation's shape where it is estimated
+    (``estimate_shape`` and :func:`shape_identifiable`; module docstring)."""
     from ..oem import OemModel, oem_data
 
     sim = _sim_model(model)
@@ -115,7 +148,9 @@ def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "
     order = tuple(n for _, _, n in pnames)
     shapes = {tuple(sorted(t.parameter_dict.items())) for t in state_separations(items, lon)}
     shape_keys = ()
-    if len(shapes) == 1:  # one separation (CL, Cm with the same shape): its shape is estimated
+    if (estimate_shape and len(shapes) == 1
+            and shape_identifiable(flight, dict(next(iter(shapes))))[0]):
+        # one separation (CL, Cm with the same shape) that the flight goes through
         shared = dict(next(iter(shapes)))
         shape_keys = SHAPE_PARAMETERS
         for k in shape_keys:
@@ -178,39 +213,50 @@ def _band(flight, sim, cov_of, states):
     return out
 
 
-def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
-              windows=None, max_iter: int = OEM_MAX_ITER) -> dict:
-    """The output-error refit of ``fit`` (a :class:`._records.Fit` of the model with the named
-    effects) against ``flight``'s measured states (module docstring). Returns a JSON-ready dict:
-    status, success, verdict, iterations, det_R, parameters [{name, coefficient, equation_error
-    {estimate, std_error}, output_error {estimate, crb, crb_colored}, z (their difference over
-    the root sum of squares of the two bounds)}], gap {coefficient or state: RMS with the
-    output-error estimates}, windows (``windows(t, residual, sd=...)`` of each simulated state,
-    when given), ``separation`` {alpha_star, a1, tau2} where a separation's shape was refitted
-    (its rows have ``coefficient`` "separation" and no equation-error standard error: the
-    equation-error fit holds the shape), and ``reason`` where it failed. Private keys ``_simulation`` (the states with
-    the output-error estimates) and ``_theta`` ({coefficient: estimates}) hold arrays for the
-    figures."""
+def _state_separation_shapes(model: Mapping) -> set:
+    items, _, _ = _structure(_sim_model(model))
+    lon, _ = simulated_groups(_sim_model(model))
+    return {tuple(sorted(t.parameter_dict.items())) for t in state_separations(items, lon)}
+
+
+def _shape_held_reason(flight, model: Mapping) -> str | None:
+    """None where the refit estimates the separation's shape, else why it is held."""
+    shapes = _state_separation_shapes(model)
+    if not shapes:
+        return "no quasi-steady separation in the simulated coefficients"
+    if len(shapes) > 1:
+        return "the separation terms have different shapes"
+    ok, why = shape_identifiable(flight, dict(next(iter(shapes))))
+    return None if ok else why
+
+
+def _shape_trouble(flight, res, shape: Mapping) -> str | None:
+    """Why a refitted shape cannot be used (None: it can): a1 or tau2 outside their range, or
+    alpha_star outside the flown alpha, or the fit not a success."""
+    a = np.asarray(flight["alpha"], float)
+    if not res.success:
+        return "comes from a fit that is not a success (" + res.verdict + ")"
+    if not all(math.isfinite(v) for v in shape.values()):
+        return "is not finite"
+    if shape["a1"] <= 0 or shape["tau2"] < 0:
+        return f"leaves its range (a1 {shape['a1']:.4g}, tau2 {shape['tau2']:.4g})"
+    if not a.min() < shape["alpha_star"] < a.max():
+        return (f"puts alpha* at {math.degrees(shape['alpha_star']):.4g} deg, outside the flown "
+                f"{math.degrees(a.min()):.4g} to {math.degrees(a.max()):.4g} deg")
+    return None
+
+
+def _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape: bool) -> dict:
+    """One output-error fit of ``fit``'s model: its model, result, names, report rows, the
+    estimates {coefficient: terms} and the refitted shape ({} where held); or {"error": why}."""
     from ..oem import oem
 
-    out = {"method": OEM_METHOD, "status": "failed", "success": False}
     try:
-        om, data, pnames = refit_model(flight, fit.model, fit.theta, aircraft)
+        om, data, pnames = refit_model(flight, fit.model, fit.theta, aircraft,
+                                       estimate_shape=estimate_shape)
         res = oem(om, data, max_iter=max_iter, colored="morelli")
     except (AeroderivError, FloatingPointError, np.linalg.LinAlgError) as e:
-        out["reason"] = f"the output-error fit could not run: {e}"
-        return out
-    status = res.status.name.lower()
-    out.update(status=status, success=bool(res.success), verdict=res.verdict,
-               iterations=int(res.iterations), det_R=float(res.det_R),
-               fit_quality=res.fit_quality, outputs=list(om.outputs))
-    finite = all(np.isfinite(res.estimates[n]) for _, _, n in pnames)
-    if not res.success:
-        out["reason"] = ("the output-error fit is not a success (" + res.verdict + "); its "
-                         "estimates are shown but the equation-error ones stand")
-    if not finite:
-        out["reason"] = "the output-error fit diverged (non-finite estimates)"
-        return out
+        return {"error": f"the output-error fit could not run: {e}"}
     theta = {c: np.asarray(fit.theta[c], float).copy() for c in fit.model}
     rows, shape = [], {}
     for c, k, n in pnames:
@@ -229,14 +275,62 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
                      "equation_error": {"estimate": ee, "std_error": se},
                      "output_error": {"estimate": est, "crb": crb, "crb_colored": crbc},
                      "z": (est - ee) / den if den > 0 else float("nan")})
+    return {"om": om, "res": res, "pnames": pnames, "rows": rows, "theta": theta,
+            "shape": shape}
+
+
+def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
+              windows=None, max_iter: int = OEM_MAX_ITER) -> dict:
+    """The output-error refit of ``fit`` (a :class:`._records.Fit` of the model with the named
+    effects) against ``flight``'s measured states (module docstring). Returns a JSON-ready dict:
+    status, success, verdict, iterations, det_R, parameters [{name, coefficient, equation_error
+    {estimate, std_error}, output_error {estimate, crb, crb_colored}, z (their difference over
+    the root sum of squares of the two bounds)}], gap {coefficient or state: RMS with the
+    output-error estimates}, windows (``windows(t, residual, sd=...)`` of each simulated state,
+    when given; the band includes the separation's shape), ``separation`` {alpha_star, a1,
+    tau2} where a separation's shape was refitted (its rows have ``coefficient`` "separation"
+    and no equation-error standard error: the equation-error fit holds the shape),
+    ``separation_shape`` ("estimated", or "held at the equation-error values: " and why: the
+    flight does not go through the stall (:func:`shape_identifiable`), or the estimate left its
+    range or the flown alpha, or its fit failed; then the refit is run again with the shape
+    held), and ``reason`` where it failed. Private keys ``_simulation`` (the states with the
+    output-error estimates) and ``_theta`` ({coefficient: estimates}) hold arrays for the
+    figures."""
+    out = {"method": OEM_METHOD, "status": "failed", "success": False}
+    why_held = _shape_held_reason(flight, fit.model)
+    for estimate_shape in ((True, False) if why_held is None else (False,)):
+        attempt = _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape)
+        if "error" in attempt:
+            if estimate_shape:  # try again with the shape held
+                why_held = f"the fit with it could not run ({attempt['error']})"
+                continue
+            out["reason"] = attempt["error"]
+            return out
+        om, res, pnames, rows, theta, shape = (attempt[k] for k in ("om", "res", "pnames", "rows",
+                                                                   "theta", "shape"))
+        bad = _shape_trouble(flight, res, shape) if shape else None
+        if bad is None:
+            break
+        why_held = f"its estimate {bad}, so the refit was run again with the shape held"
+    status = res.status.name.lower()
+    out.update(status=status, success=bool(res.success), verdict=res.verdict,
+               iterations=int(res.iterations), det_R=float(res.det_R),
+               fit_quality=res.fit_quality, outputs=list(om.outputs))
+    if why_held is not None and _state_separation_shapes(fit.model):
+        out["separation_shape"] = "held at the equation-error values: " + why_held
+    elif shape:
+        out["separation_shape"] = "estimated"
+    finite = all(np.isfinite(res.estimates[n]) for _, _, n in pnames)
+    if not res.success:
+        out["reason"] = ("the output-error fit is not a success (" + res.verdict + "); its "
+                         "estimates are shown but the equation-error ones stand")
+    if not finite:
+        out["reason"] = "the output-error fit diverged (non-finite estimates)"
+        return out
     out["parameters"] = rows
     out["_theta"] = theta
     model = dict(fit.model)
     if shape:
-        if shape["a1"] <= 0 or shape["tau2"] < 0:
-            out["reason"] = (f"the output-error fit left the separation's shape outside its "
-                             f"range (a1 {shape['a1']:.4g}, tau2 {shape['tau2']:.4g})")
-            return out
         model = _with_shape(fit.model, shape)
         flight = with_separation_channels(flight, model)
         out["separation"] = dict(shape)
@@ -272,11 +366,16 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
             C = np.linalg.pinv(F)
         col = {n: names.index(n) for _, _, n in pnames if n in names}
         lookup = {(c, k): n for c, k, n in pnames}
-        P = len(sim["parameters"])
+        params = [tuple(ck) for ck in sim["parameters"]]
+        if shape:  # the shape's columns beside the terms' (central differences)
+            J = _shape_sensitivity(flight, model, theta, shape, aircraft, sim["simulated"])
+            sim = {**sim, "sensitivity": np.concatenate([sim["sensitivity"], J], axis=2)}
+            params += [(SHAPE_COEFFICIENT, k) for k in SHAPE_PARAMETERS]
+        P = len(params)
         cov = np.zeros((P, P))
-        for i, ck in enumerate(sim["parameters"]):
-            for j, ck2 in enumerate(sim["parameters"]):
-                a, b = lookup.get(tuple(ck)), lookup.get(tuple(ck2))
+        for i, ck in enumerate(params):
+            for j, ck2 in enumerate(params):
+                a, b = lookup.get(ck), lookup.get(ck2)
                 if a in col and b in col:
                     sa = math.sqrt(max(C[col[a], col[a]], 0.0))
                     sb = math.sqrt(max(C[col[b], col[b]], 0.0))

@@ -12,13 +12,14 @@ longitudinal ones, steps 1-3 alike on the record's coefficients of
    at the accelerometer, ``config.ay``);
 3. :func:`~aeroderiv_jax.neural_oem.neural_oem_tables` of the trained networks (PDM, Eq. 25),
    and of the start beside them.
+
+A Ctrl-C during step 1 raises KeyboardInterrupt (no training starts from a cut-short start);
+during step 2 it ends the training with the INTERRUPTED status, as every training does.
 """
 
 from __future__ import annotations
 
 import dataclasses
-
-import numpy as np
 
 from ..aircraft import ATTAS, Aircraft
 from ..fitting import FitConfig, fit_flight
@@ -66,12 +67,12 @@ def _fit_and_train(equations: str, coefficients, data, aircraft, fit_config, con
     :func:`~aeroderiv_jax.fitting.fit_flight`'s). A coefficient fit stopped by Ctrl-C raises
     KeyboardInterrupt: no output-error training starts from a cut-short start (a Ctrl-C during
     the output-error training ends it with the INTERRUPTED status, as every training does)."""
-    from ..train import Status
+    from ..report._fit_files import was_interrupted
 
     eq = EQUATIONS[equations]
     fc = (fit_config or FitConfig()).replace(inputs=eq.inputs, outputs=eq.outputs)
     start = fit_flight(coefficients, fc, progress=progress, dtype=dtype)
-    if (np.asarray(start.train.status) == int(Status.INTERRUPTED)).any():
+    if was_interrupted(start.train.status):
         raise KeyboardInterrupt("the coefficient fit was interrupted: no output-error training")
     res = train_output_error(start.model, data, aircraft, config, progress=progress,
                              equations=equations)
