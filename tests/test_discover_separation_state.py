@@ -269,3 +269,5 @@ def test_discover_with_the_aircraft_refits_the_separation_against_the_states():
         assert o["gap"][s] < gap["after"], (s, o["gap"][s], gap)
     md = report_markdown(res)
     assert "| separation_alpha_star |" in md and "estimates the shape" in md
+    assert "Flow separation's shape (alpha* in rad, a1 in 1/rad, tau2 in s): estimated." in md
+    assert o["separation_shape"] == "estimated"

@@ -27,6 +27,9 @@ def _oem_lines(o: dict | None, gap: dict) -> list[str]:
         L.append(f"Fit: {o['verdict']} ({o['iterations']} iterations, det R {o['det_R']:.4g}).")
     if o.get("reason"):
         L.append(f"**{o['reason'][0].upper()}{o['reason'][1:]}.**")
+    if o.get("separation_shape"):
+        L.append(f"Flow separation's shape (alpha* in rad, a1 in 1/rad, tau2 in s): "
+                 f"{o['separation_shape']}.")
     L.append("")
     if o.get("parameters"):
         L.append("| parameter | equation error (std. error) | output error (CRB; coloured) | z |")
