@@ -263,6 +263,11 @@ def test_discover_with_the_aircraft_refits_the_separation_against_the_states():
         oe = rows["separation_" + k]["output_error"]
         assert abs(oe["estimate"] - TRUTH[k]) <= 4 * oe["crb_colored"], (k, oe)
         assert o["separation"][k] == oe["estimate"]
+        # beside it, the shape the separation was named with and that fit's own bound
+        ee = rows["separation_" + k]["equation_error"]
+        assert ee["estimate"] == pytest.approx(res.separation["parameters"][k], rel=1e-12)
+        assert ee["std_error"] == pytest.approx(res.separation["std_errors"][k], rel=1e-12)
+        assert math.isfinite(rows["separation_" + k]["z"])
     for s in ("alpha", "q", "theta"):
         gap = rep["gap"][s]
         assert gap["after"] < 0.05 * gap["before"], (s, gap)

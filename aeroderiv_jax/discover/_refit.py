@@ -246,7 +246,8 @@ def _shape_trouble(flight, res, shape: Mapping) -> str | None:
     return None
 
 
-def _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape: bool) -> dict:
+def _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape: bool,
+                 shape_std_errors: Mapping | None = None) -> dict:
     """One output-error fit of ``fit``'s model: its model, result, names, report rows, the
     estimates {coefficient: terms} and the refitted shape ({} where held); or {"error": why}."""
     from ..oem import oem
@@ -263,9 +264,10 @@ def _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape: bool) -> dict:
         est = float(res.estimates[n])
         crb = float(res.crb.get(n, float("nan")))
         crbc = float((res.crb_colored or {}).get(n, float("nan")))
-        if c == SHAPE_COEFFICIENT:  # held in the equation-error fit: no standard error there
+        if c == SHAPE_COEFFICIENT:  # held in the equation-error fit: the separation's own bound
             shape[k] = est
-            ee, se = float(om.start[n]), float("nan")
+            v = (shape_std_errors or {}).get(k)
+            ee, se = float(om.start[n]), float(v) if v is not None else float("nan")
         else:
             theta[c][k] = est
             ee, se = float(fit.theta[c][k]), float(fit.std_errors[c][k])
@@ -280,7 +282,8 @@ def _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape: bool) -> dict:
 
 
 def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
-              windows=None, max_iter: int = OEM_MAX_ITER) -> dict:
+              windows=None, max_iter: int = OEM_MAX_ITER,
+              shape_std_errors: Mapping | None = None) -> dict:
     """The output-error refit of ``fit`` (a :class:`._records.Fit` of the model with the named
     effects) against ``flight``'s measured states (module docstring). Returns a JSON-ready dict:
     status, success, verdict, iterations, det_R, parameters [{name, coefficient, equation_error
@@ -288,8 +291,10 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
     the root sum of squares of the two bounds)}], gap {coefficient or state: RMS with the
     output-error estimates}, windows (``windows(t, residual, sd=...)`` of each simulated state,
     when given; the band includes the separation's shape), ``separation`` {alpha_star, a1,
-    tau2} where a separation's shape was refitted (its rows have ``coefficient`` "separation"
-    and no equation-error standard error: the equation-error fit holds the shape),
+    tau2} where a separation's shape was refitted (its rows have ``coefficient`` "separation";
+    the equation-error fit holds the shape, so the standard error beside it is
+    ``shape_std_errors``' {alpha_star, a1, tau2}, the bounds of the separation's own fit on the
+    coefficients, where given, else NaN),
     ``separation_shape`` ("estimated", or "held at the equation-error values: " and why: the
     flight does not go through the stall (:func:`shape_identifiable`), or the estimate left its
     range or the flown alpha, or its fit failed; then the refit is run again with the shape
@@ -299,7 +304,8 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
     out = {"method": OEM_METHOD, "status": "failed", "success": False}
     why_held = _shape_held_reason(flight, fit.model)
     for estimate_shape in ((True, False) if why_held is None else (False,)):
-        attempt = _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape)
+        attempt = _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape,
+                               shape_std_errors)
         if "error" in attempt:
             if estimate_shape:  # try again with the shape held
                 why_held = f"the fit with it could not run ({attempt['error']})"

@@ -336,9 +336,11 @@ def _checked_model(flight, outputs, terms, channels) -> tuple[tuple[str, ...], M
 
 
 def output_error_refit(flight: FlightData, refitted: Refit, aircraft: Aircraft | None,
-                       cfg: DiscoverConfig, margin: int = 0) -> dict | None:
+                       cfg: DiscoverConfig, margin: int = 0, separation=None) -> dict | None:
     """Step 3b: the output-error refit (:func:`._refit.oem_refit`) of the model with the named
-    effects against the measured states, where the states are simulated (None otherwise)."""
+    effects against the measured states, where the states are simulated (None otherwise).
+    ``separation``: step 1b's accepted separation, whose shape bounds (from its output-error
+    fit on the coefficients) stand beside the refit's in the shape rows."""
     from ._refit import oem_refit
 
     if refitted.simulation is None or not cfg.oem:
@@ -349,7 +351,9 @@ def output_error_refit(flight: FlightData, refitted: Refit, aircraft: Aircraft |
         return excess_windows(flight.t, residual, flight.segments, window=window,
                               alpha=cfg.window_alpha, sd=sd)
 
-    return oem_refit(flight, refitted.fit, aircraft, windows=windows)
+    shape_se = ({k: separation.std_errors.get(k) for k in ("alpha_star", "a1", "tau2")}
+                if separation is not None else None)
+    return oem_refit(flight, refitted.fit, aircraft, windows=windows, shape_std_errors=shape_se)
 
 
 def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
@@ -397,7 +401,7 @@ def discover(flight: FlightData, aircraft: Aircraft | None = None, *,
     if checks.simulation_note:
         refitted = refitted._replace(notes=[checks.simulation_note] + list(refitted.notes))
     disagreement = locate_disagreement(flight, baseline, refitted, cfg, checks.margin)
-    oem_fit = output_error_refit(flight, refitted, aircraft, cfg)
+    oem_fit = output_error_refit(flight, refitted, aircraft, cfg, separation=sep)
     res = DiscoverResult(flight, outputs, channels, cfg, baseline, naming, refitted, disagreement,
                          checks, oem_fit, separation=sep_record)
     from ._confirm import confirm_effects
