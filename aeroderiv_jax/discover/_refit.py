@@ -98,7 +98,7 @@ def _with_shape(model: Mapping, shape: Mapping) -> dict:
     return out
 
 
-def _shape_sensitivity(flight, model, theta, shape, aircraft, states):
+def _shape_sensitivity(flight, model, theta, shape, aircraft):
     """d state / d (alpha_star, a1, tau2) of the simulation with the refitted model, by central
     differences ((samples, 7, 3)); the simulation's own sensitivities cover the terms only."""
     cols = []
@@ -146,10 +146,9 @@ def refit_model(flight, model: Mapping, theta: Mapping, aircraft, *, x0: str = "
             pnames.append((c, k, n))
             start[n] = float(th[k])
     order = tuple(n for _, _, n in pnames)
-    shapes = {tuple(sorted(t.parameter_dict.items())) for t in state_separations(items, lon)}
+    shapes = _shapes(items, lon)
     shape_keys = ()
-    if (estimate_shape and len(shapes) == 1
-            and shape_identifiable(flight, dict(next(iter(shapes))))[0]):
+    if estimate_shape and shapes and _shape_held_reason(flight, shapes) is None:
         # one separation (CL, Cm with the same shape) that the flight goes through
         shared = dict(next(iter(shapes)))
         shape_keys = SHAPE_PARAMETERS
@@ -213,17 +212,19 @@ def _band(flight, sim, cov_of, states):
     return out
 
 
-def _state_separation_shapes(model: Mapping) -> set:
-    items, _, _ = _structure(_sim_model(model))
-    lon, _ = simulated_groups(_sim_model(model))
+def _shapes(items, lon: bool) -> set:
+    """The distinct shapes of the separation terms that read the simulated alpha."""
     return {tuple(sorted(t.parameter_dict.items())) for t in state_separations(items, lon)}
 
 
-def _shape_held_reason(flight, model: Mapping) -> str | None:
-    """None where the refit estimates the separation's shape, else why it is held."""
-    shapes = _state_separation_shapes(model)
-    if not shapes:
-        return "no quasi-steady separation in the simulated coefficients"
+def _model_shapes(model: Mapping) -> set:
+    sim = _sim_model(model)
+    return _shapes(_structure(sim)[0], simulated_groups(sim)[0])
+
+
+def _shape_held_reason(flight, shapes: set) -> str | None:
+    """None where the refit estimates the separation's shape (one shape, the flight through the
+    stall), else why it is held."""
     if len(shapes) > 1:
         return "the separation terms have different shapes"
     ok, why = shape_identifiable(flight, dict(next(iter(shapes))))
@@ -302,8 +303,9 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
     output-error estimates) and ``_theta`` ({coefficient: estimates}) hold arrays for the
     figures."""
     out = {"method": OEM_METHOD, "status": "failed", "success": False}
-    why_held = _shape_held_reason(flight, fit.model)
-    for estimate_shape in ((True, False) if why_held is None else (False,)):
+    shapes = _model_shapes(fit.model)
+    why_held = _shape_held_reason(flight, shapes) if shapes else None
+    for estimate_shape in ((True, False) if shapes and why_held is None else (False,)):
         attempt = _oem_attempt(flight, fit, aircraft, max_iter, estimate_shape,
                                shape_std_errors)
         if "error" in attempt:
@@ -322,10 +324,9 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
     out.update(status=status, success=bool(res.success), verdict=res.verdict,
                iterations=int(res.iterations), det_R=float(res.det_R),
                fit_quality=res.fit_quality, outputs=list(om.outputs))
-    if why_held is not None and _state_separation_shapes(fit.model):
-        out["separation_shape"] = "held at the equation-error values: " + why_held
-    elif shape:
-        out["separation_shape"] = "estimated"
+    if shapes:
+        out["separation_shape"] = ("estimated" if shape else
+                                   "held at the equation-error values: " + why_held)
     finite = all(np.isfinite(res.estimates[n]) for _, _, n in pnames)
     if not res.success:
         out["reason"] = ("the output-error fit is not a success (" + res.verdict + "); its "
@@ -374,7 +375,7 @@ def oem_refit(flight, fit, aircraft, *, equation_gap: Mapping | None = None,
         lookup = {(c, k): n for c, k, n in pnames}
         params = [tuple(ck) for ck in sim["parameters"]]
         if shape:  # the shape's columns beside the terms' (central differences)
-            J = _shape_sensitivity(flight, model, theta, shape, aircraft, sim["simulated"])
+            J = _shape_sensitivity(flight, model, theta, shape, aircraft)
             sim = {**sim, "sensitivity": np.concatenate([sim["sensitivity"], J], axis=2)}
             params += [(SHAPE_COEFFICIENT, k) for k in SHAPE_PARAMETERS]
         P = len(params)

@@ -142,11 +142,14 @@ def _structure(model: Mapping):
     return tuple(items), tuple(offs), pos
 
 
+def _reads_simulated_alpha(t, lon: bool) -> bool:
+    return lon and isinstance(t, SeparationRegressor) and t.parameter_dict["tau1"] == 0
+
+
 def state_separations(items, lon: bool) -> tuple:
     """The separation terms of ``items`` (:func:`_structure`) that read the simulated alpha:
     quasi-steady (tau1 = 0) ones, where alpha is integrated (``lon``)."""
-    return tuple(t for _, terms in items for t in terms
-                 if lon and isinstance(t, SeparationRegressor) and t.parameter_dict["tau1"] == 0)
+    return tuple(t for _, terms in items for t in terms if _reads_simulated_alpha(t, lon))
 
 
 def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
@@ -167,9 +170,11 @@ def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
     idx = {c: i for i, c in enumerate(names)}
     det = Ixx * Izz - Ixz * Ixz
 
-    def coefs(theta, x):
+    def coefs(theta, x, only=None):
         out = {}
         for (c, terms), o in zip(items, offs):
+            if only is not None and c not in only:
+                continue
             v = 0.0
             for k, t in enumerate(terms):
                 v = v + theta[o + k] * evaluate_term(t, x, jnp)
@@ -189,7 +194,7 @@ def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
 
     # quasi-steady separation terms that read the simulated alpha: (theta index, term)
     seps = tuple((o + k, t) for (c, terms), o in zip(items, offs) for k, t in enumerate(terms)
-                 if t in state_separations(items, lon))
+                 if _reads_simulated_alpha(t, lon))
     lift_seps = tuple((j, t) for j, t in seps if t.coefficient == "CL")
 
     def separation_values(alpha, alphadot, shape):
@@ -218,7 +223,7 @@ def make_derivative(aircraft: Aircraft, items, offs, names, lon, lat):
             return x
         alpha = x["alpha"]
         x0 = {**x, **separation_values(alpha, jnp.zeros_like(alpha), shape)}
-        y0 = alpha_rate(x0, coefs(theta, x0).get("CL", u[idx["CL"]]), u)
+        y0 = alpha_rate(x0, coefs(theta, x0, only=("CL",)).get("CL", u[idx["CL"]]), u)
         if lift_seps:
             V, rho = u[idx["V"]], u[idx["rho"]]
             gain = 0.5 * rho * V * S / (m * jnp.cos(x["beta"]))
